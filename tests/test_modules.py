@@ -49,7 +49,7 @@ def make_obs(batch=(1,), n=2, h=24, w=24, seed=0):
 def test_paper_sizes_one_forward():
     torch.manual_seed(0)
     td = make_obs(h=222, w=222)
-    policy, critic = make_policy(n_agents=2), make_critic()
+    policy, critic = make_policy(n_agents=2), make_critic(n_agents=2)
     mask = td["agents", "action_mask"]
     with torch.no_grad():
         for it in (InteractionType.RANDOM, InteractionType.DETERMINISTIC):
@@ -154,7 +154,7 @@ def test_lstm_step_by_step_equals_sequence():
 def test_every_combination_backward(encoder, memory):
     torch.manual_seed(0)
     policy = make_policy(map_size=(24, 24), encoder=encoder, memory=memory, n_agents=2, **SMALL)
-    critic = make_critic(map_size=(24, 24), encoder=encoder, d_model=32, n_layers=1, n_heads=2,
+    critic = make_critic(map_size=(24, 24), encoder=encoder, n_agents=2, d_model=32, n_layers=1, n_heads=2,
                          mlp_hidden=(32,), head_hidden=(16,))
     td = policy(make_obs(batch=(3,)))
     q = critic(td)["agents", "state_action_value"]
@@ -176,6 +176,6 @@ def test_other_map_sizes_are_padded(size):
     assert p.shape == (6, 9, 7 * mfe.ph * mfe.pw)
     flat = make_encoder("transformer", 7, size, grid=3, d_model=16, n_layers=1, n_heads=2, pool="flatten")
     assert flat(x).shape == (2, 3, 9 * 16)
-    policy = make_policy(map_size=size, memory="none", **SMALL)
+    policy = make_policy(map_size=size, memory="none", n_agents=2, **SMALL)
     out = policy(make_obs(h=size[0], w=size[1]))
     assert out["agents", "logits"].shape == (1, 2, size[0] * size[1])

@@ -122,29 +122,7 @@ class ExplorationCore:
     # --------------------------------------------------------- observations
     def observe(self) -> dict[str, np.ndarray]:
         """Fresh numpy arrays of the current state (nothing aliases the world)."""
-        world = self._world()
-        n, h, w = self.n, self.h, self.w
-        cells = world.cells()
-        local = np.stack([world.local_map(i) for i in range(n)])
-        mates = [world.teammates(i) for i in range(n)]
-        mate_cell = np.stack([m["cell"] for m in mates]).astype(np.int64)
-        mate_goal = np.stack([m["goal"] for m in mates]).astype(np.int64)
-        mate_age = np.minimum(np.stack([m["age_s"] for m in mates]), AGE_CAP_S).astype(np.float32)
-        asking = world.asking
-        acting = np.zeros((n, 1), dtype=bool)
-        mask = np.zeros((n, h * w), dtype=bool)
-        for i in range(n):
-            if i in asking:
-                acting[i, 0] = True
-                mask[i, world.targets(i).cells] = True
-            else:  # placeholder: a masked distribution never sees an all-False row
-                mask[i, cells[i, 0] * w + cells[i, 1]] = True
-        return {
-            "local_map": local, "cell": cells.astype(np.int64), "teammate_cell": mate_cell,
-            "teammate_goal": mate_goal, "teammate_age": mate_age, "action_mask": mask, "acting": acting,
-            "global_map": np.array(world.global_map, dtype=np.uint8), "cells": cells.astype(np.int64),
-            "goals": world.goals().astype(np.int64),
-        }
+        return observe(self._world())
 
     def metrics(self) -> tuple[EpisodeMetrics | None, dict[str, float]]:
         """Running scalar metrics; the full EpisodeMetrics (and overlap) once the episode is over."""
@@ -194,6 +172,35 @@ class ExplorationCore:
     def step(self, action, invalid: str = "raise") -> tuple[StepResult, list[int]]:
         goals, replaced = self.goals(action, invalid)
         return self._world().step(goals), replaced
+
+
+def observe(world: ExplorationWorld) -> dict[str, np.ndarray]:
+    """The env's observation arrays of `world` (see `tbde.envs.exploration_env`); fresh copies.
+
+    Shared by the envs and by learned methods that drive an `ExplorationWorld` directly.
+    """
+    n, h, w = world.n, world.h, world.w
+    cells = world.cells()
+    local = np.stack([world.local_map(i) for i in range(n)])
+    mates = [world.teammates(i) for i in range(n)]
+    mate_cell = np.stack([m["cell"] for m in mates]).astype(np.int64)
+    mate_goal = np.stack([m["goal"] for m in mates]).astype(np.int64)
+    mate_age = np.minimum(np.stack([m["age_s"] for m in mates]), AGE_CAP_S).astype(np.float32)
+    asking = world.asking
+    acting = np.zeros((n, 1), dtype=bool)
+    mask = np.zeros((n, h * w), dtype=bool)
+    for i in range(n):
+        if i in asking:
+            acting[i, 0] = True
+            mask[i, world.targets(i).cells] = True
+        else:  # placeholder: a masked distribution never sees an all-False row
+            mask[i, cells[i, 0] * w + cells[i, 1]] = True
+    return {
+        "local_map": local, "cell": cells.astype(np.int64), "teammate_cell": mate_cell,
+        "teammate_goal": mate_goal, "teammate_age": mate_age, "action_mask": mask, "acting": acting,
+        "global_map": np.array(world.global_map, dtype=np.uint8), "cells": cells.astype(np.int64),
+        "goals": world.goals().astype(np.int64),
+    }
 
 
 def _check_map_list(maps) -> list[GridMap]:

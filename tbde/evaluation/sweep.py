@@ -178,8 +178,15 @@ class Sweep:
         """Every failure we can foresee, before any episode runs."""
         from tbde.methods import make_method
 
+        shapes = {self.maps.load(map_id).shape for map_id in self.maps.ids}
         for name in self.methods:
-            make_method(name, **self.method_params.get(name, {}))  # unknown names raise here
+            method = make_method(name, **self.method_params.get(name, {}))  # unknown names raise here
+            for n in self.team_sizes:  # e.g. a learned policy trained for one team size and map shape
+                for shape in shapes:
+                    try:
+                        method.check_task(n, shape)
+                    except ValueError as err:
+                        raise SweepError(f"method {name!r}, team size {n}, maps {shape}: {err}") from err
         for n in self.team_sizes:
             try:
                 WorldConfig.from_dict({**asdict(self.world), "n_robots": n})

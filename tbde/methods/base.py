@@ -20,6 +20,9 @@ class Method:
     def reset(self, n_robots: int) -> None:
         """Forget everything from the previous episode."""
 
+    def check_task(self, team_size: int, map_shape: tuple[int, int]) -> None:
+        """Raise ValueError if this method cannot run a team of `team_size` on `map_shape` maps."""
+
     def choose(self, view: RobotView, fresh: dict[int, int]) -> int:
         raise NotImplementedError
 

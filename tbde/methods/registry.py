@@ -16,11 +16,21 @@ METHODS: dict[str, type[Method]] = {
 }
 
 
+#: Methods that need torch, imported on first use so the classical ones stay torch-free.
+LEARNED_METHODS = {"tbde_net": ("tbde.learned", "PolicyMethod")}
+
+
 def make_method(name: str, **params) -> Method:
     """A new method by its `name` (see METHODS), built with `params` (its constructor's keywords)."""
     cls = METHODS.get(name)
+    if cls is None and name in LEARNED_METHODS:
+        import importlib
+
+        module, attr = LEARNED_METHODS[name]
+        cls = getattr(importlib.import_module(module), attr)
     if cls is None:
-        raise ValueError(f"unknown method {name!r}; known methods: {', '.join(sorted(METHODS))}")
+        known = sorted([*METHODS, *LEARNED_METHODS])
+        raise ValueError(f"unknown method {name!r}; known methods: {', '.join(known)}")
     try:
         return cls(**params)
     except TypeError as err:  # an unknown keyword

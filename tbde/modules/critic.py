@@ -6,6 +6,7 @@ import torch
 from tensordict.nn import TensorDictModule
 from torch import nn
 
+from tbde.modules.agents import AgentStack
 from tbde.modules.channels import CriticChannels
 from tbde.modules.mfe import make_encoder
 from tbde.modules.policy import AGENTS, make_mlp
@@ -28,18 +29,25 @@ class TBDECritic(nn.Module):
     """
 
     def __init__(self, map_size=(222, 222), encoder="transformer", mlp_hidden=(512, 512),
-                 head_hidden=(256,), **encoder_kwargs):
+                 head_hidden=(256,), n_agents: int | None = None, share_params: bool = False,
+                 **encoder_kwargs):
         super().__init__()
+        if not share_params and (n_agents is None or n_agents < 1):
+            raise ValueError("n_agents (>= 1) is needed for one critic per robot; or set share_params=True")
         self.channels = CriticChannels()
-        self.encoder = make_encoder(encoder, CriticChannels.n_layers, tuple(map_size), **encoder_kwargs)
-        self.mlp = make_mlp(self.encoder.out_dim, tuple(mlp_hidden))
-        feat = mlp_hidden[-1] if mlp_hidden else self.encoder.out_dim
-        self.head = nn.Sequential(make_mlp(feat, tuple(head_hidden)), nn.Linear(
-            head_hidden[-1] if head_hidden else feat, 1))
+
+        def tower():
+            enc = make_encoder(encoder, CriticChannels.n_layers, tuple(map_size), **encoder_kwargs)
+            feat = mlp_hidden[-1] if mlp_hidden else enc.out_dim
+            head = nn.Linear(head_hidden[-1] if head_hidden else feat, 1)
+            mlp = make_mlp(enc.out_dim, tuple(mlp_hidden))
+            return nn.Sequential(enc, mlp, make_mlp(feat, tuple(head_hidden)), head)
+
+        # One critic per robot (MADDPG), each on its own 8-layer stack; or one shared.
+        self.towers = AgentStack(tower, n_agents, share_params, feature_dims=3)
 
     def forward(self, global_map, cells, goals, action_mask, actions) -> torch.Tensor:
-        x = self.channels(global_map, cells, goals, action_mask, actions)
-        return self.head(self.mlp(self.encoder(x)))
+        return self.towers(self.channels(global_map, cells, goals, action_mask, actions))
 
 
 def make_critic(map_size=(222, 222), encoder="transformer", action_key=(AGENTS, "action"),

@@ -27,10 +27,11 @@ import torch.nn.functional as F
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import InteractionType, TensorDictModule, TensorDictModuleBase, TensorDictSequential
 from torch import nn
-from torchrl.data import Unbounded
+from torchrl.data import Composite, Unbounded
 from torchrl.envs import TensorDictPrimer
 from torchrl.modules import LSTMModule, MaskedCategorical, ProbabilisticActor
 
+from tbde.modules.agents import AgentStack
 from tbde.modules.channels import PolicyChannels
 from tbde.modules.mfe import make_encoder
 
@@ -61,18 +62,28 @@ def make_mlp(in_dim: int, hidden: tuple[int, ...], activate_last: bool = True) -
 
 
 class PolicyTrunk(nn.Module):
-    """Observation -> 7 channels -> encoder -> MLP: (..., n, mlp_hidden[-1])."""
+    """Observation -> 7 channels -> encoder -> MLP: (..., n, mlp_hidden[-1]).
 
-    def __init__(self, map_size=(222, 222), encoder="transformer", mlp_hidden=(512, 512), **encoder_kwargs):
+    The channels have no parameters; encoder + MLP are one copy per agent (``AgentStack``), or
+    one shared copy when ``shared``.
+    """
+
+    def __init__(self, map_size=(222, 222), encoder="transformer", mlp_hidden=(512, 512),
+                 n_agents: int | None = None, shared: bool = False, **encoder_kwargs):
         super().__init__()
         self.channels = PolicyChannels()
-        self.encoder = make_encoder(encoder, PolicyChannels.n_layers, map_size, **encoder_kwargs)
-        self.mlp = make_mlp(self.encoder.out_dim, tuple(mlp_hidden))
-        self.out_dim = mlp_hidden[-1] if mlp_hidden else self.encoder.out_dim
+
+        def tower():
+            enc = make_encoder(encoder, PolicyChannels.n_layers, map_size, **encoder_kwargs)
+            return nn.Sequential(enc, make_mlp(enc.out_dim, tuple(mlp_hidden)))
+
+        self.towers = AgentStack(tower, n_agents, shared, feature_dims=3)
+        enc_dim = self.towers[0][0].out_dim
+        self.out_dim = mlp_hidden[-1] if mlp_hidden else enc_dim
 
     def forward(self, local_map, cell, teammate_cell, teammate_goal, action_mask):
         x = self.channels(local_map, cell, teammate_cell, teammate_goal, action_mask)
-        return self.mlp(self.encoder(x))
+        return self.towers(x)
 
 
 class MapHead(nn.Module):
@@ -112,6 +123,10 @@ class MapHead(nn.Module):
         return y.reshape(*lead, self.map_size[0] * self.map_size[1])
 
 
+def _select(td: TensorDictBase, dim: int, i: int) -> TensorDictBase:
+    return td[(slice(None),) * dim + (i,)]
+
+
 class AgentLSTM(TensorDictModuleBase):
     """torchrl ``LSTMModule`` over the agent group, one recurrent state per agent.
 
@@ -124,18 +139,29 @@ class AgentLSTM(TensorDictModuleBase):
     _owns_tensordict_primers = True  # get_primers_from_module: use ours, not the inner module's
 
     def __init__(self, input_size: int, hidden_size: int, in_key=EMBED_KEY, out_key=MEMORY_KEY,
-                 n_agents: int | None = None):
+                 n_agents: int | None = None, shared: bool = False):
         super().__init__()
-        self.lstm = LSTMModule(
-            input_size=input_size,
-            hidden_size=hidden_size,
-            in_keys=["x", "recurrent_state_h", "recurrent_state_c"],
-            out_keys=["y", ("next", "recurrent_state_h"), ("next", "recurrent_state_c")],
-        )
+        if not shared and (n_agents is None or n_agents < 1):
+            raise ValueError(f"n_agents must be >= 1 for per-agent LSTMs, got {n_agents!r}")
+
+        def make():
+            return LSTMModule(
+                input_size=input_size,
+                hidden_size=hidden_size,
+                in_keys=["x", "recurrent_state_h", "recurrent_state_c"],
+                out_keys=["y", ("next", "recurrent_state_h"), ("next", "recurrent_state_c")],
+            )
+
+        self.lstms = nn.ModuleList([make() for _ in range(1 if shared else n_agents)])
         self.n_agents = n_agents
         self.in_key, self.out_key = in_key, out_key
         self.in_keys = [in_key, H_KEY, C_KEY, "is_init"]
         self.out_keys = [out_key, ("next", *H_KEY), ("next", *C_KEY)]
+
+    @property
+    def lstm(self) -> LSTMModule:
+        """The first (or shared) LSTMModule: its recurrent mode and primer specs stand for all."""
+        return self.lstms[0]
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         agents = tensordict.get(AGENTS)
@@ -157,7 +183,13 @@ class AgentLSTM(TensorDictModuleBase):
             sbs = (*bs[:-2], bs[-1], bs[-2])
         else:
             sbs = bs
-        out = self.lstm(TensorDict(sub, batch_size=sbs, device=None))
+        sub = TensorDict(sub, batch_size=sbs, device=None)
+        if len(self.lstms) == 1:
+            out = self.lstm(sub)
+        else:  # agent i's LSTM on agent i's slice; the agent dim is sbs[-2] in recurrent mode
+            d = len(sbs) - (2 if recurrent else 1)
+            out = torch.stack([m(_select(sub, d, i))
+                               for i, m in enumerate(self.lstms)], dim=d)
         y = out.get("y")
         h1, c1 = out.get(("next", "recurrent_state_h")), out.get(("next", "recurrent_state_c"))
         if recurrent:
@@ -184,8 +216,10 @@ class AgentLSTM(TensorDictModuleBase):
         specs = {}
         for key, spec in base.primers.items(include_nested=True, leaves_only=True):
             key = key if isinstance(key, tuple) else (key,)
-            specs[(AGENTS, *key)] = Unbounded(shape=(n, *spec.shape), dtype=spec.dtype)
-        return TensorDictPrimer(specs, expand_specs=True)
+            specs[key[-1]] = Unbounded(shape=(n, *spec.shape), dtype=spec.dtype)
+        # The agents group keeps its (n,) shape: a shapeless nested spec would flatten the env's
+        # "agents" Composite to shape () when the primer merges into the observation spec.
+        return TensorDictPrimer(Composite({AGENTS: Composite(specs, shape=(n,))}), expand_specs=True)
 
 
 class TBDEPolicyNet(nn.Module):
@@ -199,20 +233,27 @@ class TBDEPolicyNet(nn.Module):
         mlp_hidden=(512, 512),
         lstm_hidden: int | None = None,
         n_agents: int | None = None,
+        share_params: bool = False,
         head_kwargs: dict | None = None,
         **encoder_kwargs,
     ):
         super().__init__()
         if memory not in ("lstm", "none"):
             raise ValueError(f"memory must be 'lstm' or 'none', got {memory!r}")
+        if not share_params and (n_agents is None or n_agents < 1):
+            raise ValueError("n_agents (>= 1) is needed for one policy per robot; or set share_params=True")
         self.map_size = tuple(map_size)
-        self.trunk = PolicyTrunk(self.map_size, encoder, tuple(mlp_hidden), **encoder_kwargs)
+        self.n_agents, self.share_params = n_agents, bool(share_params)
+        self.trunk = PolicyTrunk(self.map_size, encoder, tuple(mlp_hidden), n_agents, share_params,
+                                 **encoder_kwargs)
         feat = self.trunk.out_dim
         self.lstm = None
         if memory == "lstm":
-            self.lstm = AgentLSTM(feat, lstm_hidden or feat, n_agents=n_agents)
+            self.lstm = AgentLSTM(feat, lstm_hidden or feat, n_agents=n_agents, shared=share_params)
             feat = lstm_hidden or feat
-        self.head = MapHead(feat, self.map_size, **(head_kwargs or {}))
+        head_kwargs = dict(head_kwargs or {})
+        self.head = AgentStack(lambda: MapHead(feat, self.map_size, **head_kwargs), n_agents, share_params,
+                               feature_dims=1)
 
     def td_module(self) -> TensorDictSequential:
         """TensorDictSequential writing ("agents", "logits") (and the LSTM keys)."""
@@ -250,7 +291,9 @@ def make_policy(map_size=(222, 222), encoder="transformer", memory="lstm", retur
         log_prob_key=(AGENTS, "action_log_prob"),
         default_interaction_type=InteractionType.RANDOM,
     )
-    actor.net = net
+    # A plain attribute, not a registered submodule: its parameters are already inside the actor,
+    # and registering them twice would duplicate them in optimisers and target copies.
+    actor.__dict__["net"] = net
     return actor
 
 

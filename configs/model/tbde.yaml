@@ -1,0 +1,21 @@
+# TBDE-Net (paper 4.2, Figures 3 and 4): the paper's sizes.
+name: tbde
+encoder: transformer     # transformer (TBDE-Net's MFE) | cnn (DME-DRL-style)
+memory: lstm             # lstm | none (feed-forward head)
+share_params: false      # false: one policy and one critic per robot (MADDPG); true: one for the team
+d_model: 512
+n_layers: 4
+n_heads: 8
+grid: 3                  # 3x3 patches (74x74 at 222x222)
+pool: mean               # mean: average the grid x grid tokens | flatten: concatenate them (keeps where)
+mlp_hidden: [512, 512]
+lstm_hidden: 512
+head:
+  seed_shape: [5, 64, 64]
+  deconv_channels: [32, 16]
+critic:
+  mlp_hidden: [512, 512]
+  head_hidden: [256]
+cnn:
+  channels: [32, 64, 64, 64]
+  pooled: 4

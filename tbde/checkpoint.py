@@ -1,0 +1,93 @@
+"""Training checkpoints: one ``torch.save`` file per checkpoint, written atomically.
+
+A checkpoint holds the run's resolved config, the model config with the team size and map
+shape it was built for, the loss module's state (online and target actor and critic), the
+optimisers, the counters, every RNG state and (optionally) the replay buffer. ``load_policy``
+rebuilds just the actor for evaluation (``tbde-eval methods=[tbde_net] checkpoint=...``).
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import pathlib
+
+import torch
+
+FORMAT = "tbde-checkpoint/1"
+
+
+class CheckpointError(ValueError):
+    """A missing, unreadable or incompatible checkpoint."""
+
+
+def save_checkpoint(path: str | os.PathLike, payload: dict) -> pathlib.Path:
+    """Write ``payload`` to ``path`` (through a temporary file, so a crash leaves the old one)."""
+    path = pathlib.Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    torch.save({"format": FORMAT, **payload}, tmp)
+    os.replace(tmp, path)
+    return path
+
+
+def load_checkpoint(path: str | os.PathLike, map_location="cpu") -> dict:
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint {str(path)!r} does not exist")
+    try:
+        ckpt = torch.load(path, map_location=map_location, weights_only=False)
+    except Exception as err:  # a truncated or foreign file
+        raise CheckpointError(f"checkpoint {str(path)!r} cannot be read: {err}") from err
+    if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT:
+        raise CheckpointError(f"{str(path)!r} is not a TBDE checkpoint (expected format {FORMAT!r})")
+    return ckpt
+
+
+def check_compatible(
+    ckpt: dict, model_cfg: dict, n_agents: int, map_shape: tuple[int, int], source: str = "checkpoint"
+) -> None:
+    """Raise CheckpointError listing every field where ``ckpt`` differs from the requested model."""
+    problems = []
+    if int(ckpt["n_agents"]) != int(n_agents):
+        problems.append(
+            f"team size: {source} has {ckpt['n_agents']} robots, the run asks for {n_agents} "
+            "(one policy and critic per robot)"
+        )
+    if tuple(ckpt["map_shape"]) != tuple(map_shape):
+        problems.append(
+            f"map shape: {source} was built for {tuple(ckpt['map_shape'])}, the maps are {tuple(map_shape)}"
+        )
+    saved = ckpt["model"]
+    for key in sorted(set(saved) | set(model_cfg)):
+        if saved.get(key) != model_cfg.get(key):
+            problems.append(
+                f"model.{key}: {source} has {saved.get(key)!r}, the run asks for {model_cfg.get(key)!r}"
+            )
+    if problems:
+        raise CheckpointError(f"{source} does not match this run:\n  - " + "\n  - ".join(problems))
+
+
+@functools.lru_cache(maxsize=4)
+def _cached_policy(path: str, mtime: float, device: str):
+    from tbde.modules.factory import build_actor_critic
+
+    ckpt = load_checkpoint(path, map_location=device)
+    actor, _ = build_actor_critic(ckpt["model"], tuple(ckpt["map_shape"]), int(ckpt["n_agents"]))
+    try:
+        actor.load_state_dict(ckpt["actor"])
+    except RuntimeError as err:
+        raise CheckpointError(
+            f"checkpoint {path!r}: the actor weights do not fit its model config: {err}"
+        ) from err
+    actor.to(device).eval()
+    meta = {k: ckpt[k] for k in ("model", "n_agents", "map_shape", "counters") if k in ckpt}
+    return actor, meta
+
+
+def load_policy(path: str | os.PathLike, device: str = "cpu"):
+    """(actor, meta) from a checkpoint; cached per path and modification time."""
+    p = pathlib.Path(path)
+    if not p.is_file():
+        raise CheckpointError(f"checkpoint {str(p)!r} does not exist")
+    return _cached_policy(str(p.resolve()), p.stat().st_mtime, str(device))

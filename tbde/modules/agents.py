@@ -1,0 +1,41 @@
+"""Per-robot parameters: one copy of a network per agent (the paper's MADDPG), or one shared copy."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import torch
+from torch import nn
+
+
+class AgentStack(nn.Module):
+    """Applies copy i of a module to agent i's slice of the input.
+
+    ``make()`` builds one copy; there are ``n_agents`` copies, or one when ``shared``. The input
+    is (..., n, *feature) with ``feature_dims`` trailing feature dims; the agent dim is the one
+    just before them. Output: (..., n, *out_feature). A shared copy runs once on the whole batch.
+    """
+
+    def __init__(self, make: Callable[[], nn.Module], n_agents: int, shared: bool, feature_dims: int):
+        super().__init__()
+        if not shared and (n_agents is None or n_agents < 1):
+            raise ValueError(f"n_agents must be >= 1 for per-agent parameters, got {n_agents!r}")
+        self.shared = bool(shared)
+        self.n_agents = n_agents
+        self.feature_dims = feature_dims
+        self.copies = nn.ModuleList([make() for _ in range(1 if shared else n_agents)])
+
+    def __getitem__(self, i: int) -> nn.Module:
+        return self.copies[0 if self.shared else i]
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if self.shared:
+            return self.copies[0](x)
+        d = x.dim() - self.feature_dims - 1
+        if d < 0 or x.shape[d] != self.n_agents:
+            raise ValueError(
+                f"expected an agent dim of size {self.n_agents} before {self.feature_dims} "
+                f"feature dims, got shape {tuple(x.shape)}"
+            )
+        # unbind: one backward op (a stack) instead of n full-size zero-filled select gradients
+        return torch.stack([m(xi) for m, xi in zip(self.copies, x.unbind(d), strict=True)], dim=d)

@@ -1,0 +1,199 @@
+"""MADDPG for discrete cell actions (paper 4.3): per-robot actors and centralised critics.
+
+TorchRL's ``DDPGLoss`` assumes continuous actions, so this is our own ``LossModule``:
+
+- **Critic** (per robot i, its own parameters when the networks were built per agent):
+  ``Q_i(s, a_1..a_n)`` regressed on the TD(0) target of TorchRL's ``TD0Estimator``,
+  ``r + gamma * (1 - terminated) * Q'_i(s', a'_1..a'_n)``, where the target actors pick ``a'`` by
+  their masked argmax (the greedy action used at test time) and ``Q'`` is the target critic.
+- **Actor**: the discrete action is relaxed by the **straight-through Gumbel-softmax** (MADDPG's
+  discrete variant, Lowe et al. 2017; Jang et al. 2017): the forward value is the one-hot of a
+  Gumbel-max sample from the masked logits, so the critic sees a real cell as in the buffer, and
+  the gradient is that of ``softmax((logits + g) / tau)``. Chosen over plain softmax (the
+  critic would see a blurred action it was never trained on) and over REINFORCE (high variance
+  over ~10^4 cells). Loss: ``-mean_i Q_i(s, a~_1..a~_n)`` with every acting robot's action taken
+  from its current policy (the cooperative form, as in TorchRL's MADDPG example: the team shares
+  one reward), plus ``logit_reg * mean(logit^2)`` over the frontier cells (MADDPG's regulariser).
+- **Non-acting robots** (``("agents", "acting")`` False: they keep their goal and the env ignored
+  their action) are left out of the joint action the critics see (their goal is in the state
+  layers already), so no gradient reaches their policies, and out of the regulariser.
+- Sequences: batches are ``(B, T)`` slices from a ``SliceSampler`` (``output_layout=
+  "batch_time"``); LSTM actors run over them in recurrent mode from the stored recurrent state;
+  padded steps (``("collector", "mask")`` False) are masked out of every term.
+- ``discount="time"`` discounts by ``gamma ** elapsed_s`` (a semi-MDP: decision steps last
+  different times); ``"step"`` (default) by ``gamma`` per decision.
+
+Targets are copies of the online parameters (``target_actor_network_params``,
+``target_value_network_params``), updated by ``torchrl.objectives.SoftUpdate``.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import InteractionType, TensorDictModule, TensorDictParams, set_interaction_type
+from torchrl.modules import set_recurrent_mode
+from torchrl.objectives import LossModule, ValueEstimators
+from torchrl.objectives.value import TD0Estimator
+
+AGENTS = "agents"
+ACTION = (AGENTS, "action")
+MASK = (AGENTS, "action_mask")
+ACTING = (AGENTS, "acting")
+LOGITS = (AGENTS, "logits")
+VALUE = (AGENTS, "state_action_value")
+REWARD = (AGENTS, "reward")
+DONE, TERMINATED = (AGENTS, "done"), (AGENTS, "terminated")
+STEPS = (AGENTS, "steps_to_next_obs")
+VALID = ("collector", "mask")
+
+
+def gumbel_softmax_st(
+    logits: torch.Tensor, mask: torch.Tensor, tau: float = 1.0, generator: torch.Generator | None = None
+) -> torch.Tensor:
+    """Straight-through Gumbel-softmax over the True cells of ``mask`` (each row has one).
+
+    Forward: the one-hot of ``argmax(logits + g)`` (a sample of the masked categorical);
+    backward: the gradient of ``softmax((logits + g) / tau)``. Masked cells are exactly 0.
+    """
+    u = torch.rand(logits.shape, generator=generator, device=logits.device, dtype=logits.dtype)
+    g = -torch.log(-torch.log(u.clamp_(1e-10, 1.0 - 1e-7)))
+    z = ((logits + g) / tau).masked_fill(~mask, float("-inf"))
+    soft = torch.softmax(z, dim=-1)
+    hard = torch.zeros_like(soft).scatter_(-1, soft.argmax(-1, keepdim=True), 1.0)
+    return hard + soft - soft.detach()
+
+
+class MADDPGLoss(LossModule):
+    """MADDPG loss over an actor (``make_policy``) and a critic (``make_critic``).
+
+    ``forward(td)`` with ``td`` of batch (B, T) -> TensorDict of ``loss_actor``, ``loss_value``
+    and detached diagnostics (``q_mean``, ``target_mean``, ``td_error``, ``logit_reg``).
+    Optimise ``actor_network_params`` with ``loss_actor`` and ``value_network_params`` with
+    ``loss_value`` (separate optimisers; the critic's gradient never reaches the actor).
+    """
+
+    default_value_estimator = ValueEstimators.TD0
+    actor_network: TensorDictModule
+    value_network: TensorDictModule
+    actor_network_params: TensorDictParams
+    value_network_params: TensorDictParams
+    target_actor_network_params: TensorDictParams
+    target_value_network_params: TensorDictParams
+
+    def __init__(
+        self,
+        actor,
+        critic,
+        *,
+        gamma: float = 0.95,
+        gumbel_tau: float = 1.0,
+        logit_reg: float = 1e-3,
+        discount: str = "step",
+        loss_function: str = "l2",
+    ):
+        super().__init__()
+        if not 0.0 <= gamma <= 1.0:
+            raise ValueError(f"gamma must be in [0, 1], got {gamma}")
+        if gumbel_tau <= 0:
+            raise ValueError(f"gumbel_tau must be > 0, got {gumbel_tau}")
+        if logit_reg < 0:
+            raise ValueError(f"logit_reg must be >= 0, got {logit_reg}")
+        if discount not in ("step", "time"):
+            raise ValueError(f"discount must be 'step' or 'time', got {discount!r}")
+        if loss_function not in ("l2", "smooth_l1"):
+            raise ValueError(f"loss_function must be 'l2' or 'smooth_l1', got {loss_function!r}")
+        self.gamma, self.gumbel_tau, self.logit_reg = float(gamma), float(gumbel_tau), float(logit_reg)
+        self.discount, self.loss_function = discount, loss_function
+        self.convert_to_functional(actor, "actor_network", create_target_params=True)
+        self.convert_to_functional(critic, "value_network", create_target_params=True)
+        self.make_value_estimator(ValueEstimators.TD0, gamma=self.gamma)
+
+    def make_value_estimator(self, value_type: ValueEstimators = None, **hyperparams):
+        if value_type not in (None, ValueEstimators.TD0):
+            raise NotImplementedError(f"MADDPGLoss uses TD(0) targets, got {value_type}")
+        # value_network=None: the next value comes from the target actor + critic (see _target).
+        self._value_estimator = TD0Estimator(gamma=hyperparams.get("gamma", self.gamma), value_network=None)
+        self._value_estimator.set_keys(
+            value=VALUE, reward=REWARD, done=DONE, terminated=TERMINATED, steps_to_next_obs=STEPS
+        )
+        return self
+
+    def _forward_value_estimator_keys(self, **kwargs) -> None:  # keys are fixed
+        pass
+
+    # ----------------------------------------------------------------- parts
+    def _critic(self, td: TensorDictBase, actions: torch.Tensor, params) -> torch.Tensor:
+        sub = td.select(*[k for k in self.value_network.in_keys if k != ACTION], strict=True)
+        sub.set(ACTION, actions)
+        with params.to_module(self.value_network):
+            return self.value_network(sub).get(VALUE)
+
+    def _actor_logits(self, td: TensorDictBase, params, greedy: bool = False) -> TensorDictBase:
+        """The actor over (B, T) in recurrent mode; ``greedy``: masked argmax actions (no sampling)."""
+        sub = td.select(*self.actor_network.in_keys, strict=False)
+        kind = InteractionType.DETERMINISTIC if greedy else InteractionType.RANDOM
+        with params.to_module(self.actor_network), set_recurrent_mode(True), set_interaction_type(kind):
+            return self.actor_network(sub)
+
+    def _target(self, td: TensorDictBase) -> torch.Tensor:
+        """TD(0) target (B, T, n, 1) from the target actor and critic on the next observations."""
+        nxt = td.get("next").clone(False)
+        nxt.set("is_init", td.get("is_init"))  # each slice's next-sequence starts from its stored state
+        with torch.no_grad():
+            out = self._actor_logits(nxt, self.target_actor_network_params, greedy=True)
+            a_next = torch.where(nxt.get(ACTING).squeeze(-1), out.get(ACTION), -1)
+            next_q = self._critic(nxt, a_next, self.target_value_network_params)
+            done = td.get(("next", "done"))
+            n = next_q.shape[-2]
+            expand = (*done.shape[:-1], n, 1)
+            td.set(("next", *DONE), done.unsqueeze(-2).expand(expand))
+            td.set(("next", *TERMINATED), td.get(("next", "terminated")).unsqueeze(-2).expand(expand))
+            if self.discount == "time":
+                elapsed = td.get(("next", "elapsed_s"))
+                td.set(STEPS, elapsed.unsqueeze(-2).expand(expand))
+            elif STEPS in td.keys(include_nested=True):
+                td.del_(STEPS)
+            return self.value_estimator.value_estimate(td, next_value=next_q)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDict:
+        td = tensordict.clone(False)
+        if td.batch_dims != 2:
+            raise ValueError(f"MADDPGLoss expects (B, T) slices, got batch size {tuple(td.batch_size)}")
+        valid = td.get(VALID, None)
+        if valid is None:
+            valid = torch.ones(td.batch_size, dtype=torch.bool, device=td.device)
+        acting = td.get(ACTING)  # (B, T, n, 1)
+        n = acting.shape[-2]
+        w = valid.reshape(*valid.shape, 1, 1).expand(*valid.shape, n, 1).to(torch.float32)
+        denom = w.sum().clamp_min(1.0)
+
+        # Critic: Q_i(s, a) on the stored joint action (non-acting robots left out) vs TD(0).
+        target = self._target(td)
+        a_taken = torch.where(acting.squeeze(-1), td.get(ACTION), -1)
+        q = self._critic(td, a_taken, self.value_network_params)
+        err = q - target
+        if self.loss_function == "l2":
+            per = err.pow(2)
+        else:
+            per = torch.nn.functional.smooth_l1_loss(q, target, reduction="none")
+        loss_value = (per * w).sum() / denom
+
+        # Actor: straight-through Gumbel-softmax actions of the acting robots into the critics.
+        out = self._actor_logits(td, self.actor_network_params, greedy=True)  # logits only: skip sampling
+        logits, mask = out.get(LOGITS), td.get(MASK)
+        relaxed = gumbel_softmax_st(logits, mask, self.gumbel_tau) * acting.to(logits.dtype)
+        q_pi = self._critic(td, relaxed, self.value_network_params.detach())
+        loss_actor = -(q_pi * w).sum() / denom
+        reg_w = (mask & acting & valid.reshape(*valid.shape, 1, 1)).to(logits.dtype)
+        reg = (logits.pow(2) * reg_w).sum() / reg_w.sum().clamp_min(1.0)
+        loss_actor = loss_actor + self.logit_reg * reg
+
+        with torch.no_grad():
+            info = {
+                "q_mean": (q * w).sum() / denom,
+                "target_mean": (target * w).sum() / denom,
+                "td_error": ((err.abs()) * w).sum() / denom,
+                "logit_reg": reg.detach(),
+            }
+        return TensorDict({"loss_actor": loss_actor, "loss_value": loss_value, **info}, batch_size=[])

@@ -1,0 +1,317 @@
+"""MADDPG loss, compact replay, the training loop, checkpoints and the tbde_net method."""
+
+from __future__ import annotations
+
+import pathlib
+
+import numpy as np
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+from tensordict import TensorDict
+from torchrl.envs import Compose, InitTracker, TransformedEnv
+
+from tbde.checkpoint import CheckpointError, load_checkpoint
+from tbde.envs import WorldConfig, random_map
+from tbde.envs.exploration_env import ExplorationEnv
+from tbde.envs.world import ExplorationWorld
+from tbde.episode import run_episode
+from tbde.learned import PolicyMethod
+from tbde.modules import primer
+from tbde.modules.factory import build_actor_critic
+from tbde.objectives import MADDPGLoss, gumbel_softmax_st
+from tbde.replay import make_replay_buffer, mark_segments, pack_grid, pack_mask, unpack_grid, unpack_mask
+from tbde.train import Trainer, TrainingError, train
+
+CONFIGS = str(pathlib.Path(__file__).resolve().parents[1] / "configs")
+SIZE = 40
+
+
+def tiny_cfg(out, *overrides):
+    with initialize_config_dir(config_dir=CONFIGS, version_base="1.3"):
+        return compose("train", overrides=["experiment=tiny", f"out={out}", *overrides])
+
+
+def tiny_models(encoder="transformer", memory="lstm", share_params=False, n=2):
+    cfg = tiny_cfg(
+        "unused", f"model.encoder={encoder}", f"model.memory={memory}", f"model.share_params={share_params}"
+    )
+    from omegaconf import OmegaConf
+
+    model = OmegaConf.to_container(cfg.model, resolve=True)
+    return build_actor_critic(model, (SIZE, SIZE), n), model
+
+
+def rollout_batch(actor, n_steps=24, seed=0, n=2, slice_len=4, batch=8):
+    """A (B, T) batch from the replay buffer, filled by a real rollout of ``actor``."""
+    torch.manual_seed(seed)
+    maps = [random_map(s, size=SIZE) for s in range(2)]
+    env = ExplorationEnv(maps, WorldConfig(n_robots=n, sensor_range_m=1.5), seed=seed)
+    transforms = [InitTracker()]
+    if actor.net.lstm is not None:
+        transforms.append(primer(actor, n))
+    env = TransformedEnv(env, Compose(*transforms))
+    data = env.rollout(n_steps, actor, break_when_any_done=False)
+    rb = make_replay_buffer(256, batch, slice_len, (SIZE, SIZE), seed=seed)
+    rb.extend(mark_segments(data))
+    return rb.sample()
+
+
+# ------------------------------------------------------------------ pieces
+def test_pack_roundtrip_and_size():
+    g = torch.Generator().manual_seed(0)
+    grid = torch.tensor([0, 100, 200], dtype=torch.uint8)[torch.randint(0, 3, (3, 2, 37, 41), generator=g)]
+    assert torch.equal(unpack_grid(pack_grid(grid), (37, 41)), grid)
+    assert pack_grid(grid).shape[-1] == -(-37 * 41 // 4)
+    mask = torch.rand(3, 2, 1517, generator=g) < 0.3
+    assert torch.equal(unpack_mask(pack_mask(mask), 1517), mask)
+    assert pack_mask(mask).shape[-1] == -(-1517 // 8)
+
+
+def test_gumbel_softmax_st_is_a_masked_one_hot_with_gradient():
+    logits = torch.randn(50, 30, requires_grad=True)
+    mask = torch.rand(50, 30) < 0.2
+    mask[:, 0] = True
+    a = gumbel_softmax_st(logits, mask, 0.5, generator=torch.Generator().manual_seed(0))
+    assert torch.allclose(a.detach().sum(-1), torch.ones(50))
+    assert set(a.detach().unique().tolist()) <= {0.0, 1.0}
+    assert (a.detach()[~mask] == 0).all()  # only frontier cells
+    (a * torch.randn(30)).sum().backward()
+    assert logits.grad.abs().sum() > 0
+    assert (logits.grad[~mask] == 0).all()
+
+
+def test_replay_slices_stay_in_one_segment():
+    actor_critic, _ = tiny_models()
+    actor = actor_critic[0]
+    batch = rollout_batch(actor, n_steps=30)
+    assert batch.batch_size == (2, 4)
+    assert batch["agents", "observation", "local_map"].dtype == torch.uint8
+    assert batch["agents", "observation", "local_map"].shape[-2:] == (SIZE, SIZE)
+    assert batch["agents", "action_mask"].dtype == torch.bool
+    assert ("agents", "logits") not in batch.keys(True)
+    valid = batch["collector", "mask"]
+    assert batch["is_init"][:, 0].all()  # every slice starts from its stored recurrent state
+    for b in range(2):
+        steps = batch["metrics", "decisions"][b, valid[b]].reshape(-1)
+        assert (steps.diff() == 1).all(), "a slice must hold consecutive steps of one episode"
+
+
+def test_memory_per_transition_is_compact():
+    """Bytes per stored transition at 222 x 222 with 2 robots (both observations kept)."""
+    from tbde.replay import PackMaps
+
+    n, h, w = 2, 222, 222
+    obs = TensorDict(
+        {
+            "agents": TensorDict(
+                {
+                    "observation": {"local_map": torch.zeros(n, h, w, dtype=torch.uint8)},
+                    "action_mask": torch.zeros(n, h * w, dtype=torch.bool),
+                    "logits": torch.zeros(n, h * w),
+                },
+                batch_size=(n,),
+            ),
+            "state": {"global_map": torch.zeros(h, w, dtype=torch.uint8)},
+        }
+    )
+    td = obs.clone()
+    td["next"] = obs.exclude(("agents", "logits")).clone()
+    packed = PackMaps((h, w)).inv(td)
+    assert packed.bytes() <= 70_000, packed.bytes()  # vs ~493 kB unpacked (+394 kB of logits)
+    assert torch.equal(
+        PackMaps((h, w))(packed.clone())["next", "agents", "action_mask"], td["next", "agents", "action_mask"]
+    )
+
+
+# ------------------------------------------------------------------ loss
+@pytest.mark.parametrize(
+    "encoder,memory,share",
+    [
+        ("transformer", "lstm", False),
+        ("transformer", "none", True),
+        ("cnn", "lstm", True),
+        ("cnn", "none", False),
+    ],
+)
+def test_every_combination_trains_one_step(encoder, memory, share):
+    (actor, critic), _ = tiny_models(encoder, memory, share)
+    loss = MADDPGLoss(actor, critic)
+    batch = rollout_batch(actor)
+    out = loss(batch)
+    assert torch.isfinite(out["loss_actor"]) and torch.isfinite(out["loss_value"])
+    before = {k: v.detach().clone() for k, v in loss.named_parameters()}
+    opt = torch.optim.Adam(loss.parameters(), lr=1e-2)
+    (out["loss_actor"] + out["loss_value"]).backward()
+    opt.step()
+    changed = {k for k, v in loss.named_parameters() if not torch.equal(v.detach(), before[k])}
+    assert any(k.startswith("actor_network_params") for k in changed)
+    assert any(k.startswith("value_network_params") for k in changed)
+
+
+def test_non_acting_agents_are_masked_out():
+    (actor, critic), _ = tiny_models()  # one policy and one critic per robot
+    loss = MADDPGLoss(actor, critic)
+    batch = rollout_batch(actor)
+    batch["agents", "acting"][..., 1, :] = False  # robot 1 never acts in this batch
+    out = loss(batch)
+    out["loss_actor"].backward()
+    grads = {k: v.grad for k, v in loss.actor_network_params.items(True, True)}
+    tower1 = [g for k, g in grads.items() if "copies.1" in ".".join(k) or "lstms.1" in ".".join(k)]
+    tower0 = [g for k, g in grads.items() if "copies.0" in ".".join(k) or "lstms.0" in ".".join(k)]
+    assert tower1 and tower0
+    assert all(g is None or g.abs().sum() == 0 for g in tower1), "robot 1 did not act: no actor gradient"
+    assert any(g is not None and g.abs().sum() > 0 for g in tower0)
+    # its stored action is left out of the joint action the critics see
+    other = batch.clone()
+    other["agents", "action"][..., 1] = (other["agents", "action"][..., 1] + 7) % (SIZE * SIZE)
+    torch.manual_seed(0)
+    a = loss(batch)["loss_value"]
+    torch.manual_seed(0)
+    b = loss(other)["loss_value"]
+    assert torch.allclose(a, b)
+
+
+def test_target_is_td0_of_target_networks():
+    (actor, critic), _ = tiny_models()
+    loss = MADDPGLoss(actor, critic, gamma=0.9)
+    batch = rollout_batch(actor)
+    with torch.no_grad():
+        target = loss._target(batch.clone())
+        nxt = batch["next"].clone(False)
+        nxt["is_init"] = batch["is_init"]
+        out = loss._actor_logits(nxt, loss.target_actor_network_params, greedy=True)
+        a = torch.where(nxt["agents", "acting"].squeeze(-1), out["agents", "action"], -1)
+        q = loss._critic(nxt, a, loss.target_value_network_params)
+    r = batch["next", "agents", "reward"]
+    term = batch["next", "terminated"].unsqueeze(-2).float()
+    assert torch.allclose(target, r + 0.9 * (1 - term) * q, atol=1e-5)
+
+
+# ------------------------------------------------------------------ training runs
+def test_tiny_run_end_to_end(tmp_path):
+    out = tmp_path / "run"
+    summary = train(tiny_cfg(out), out)
+    assert summary["episodes"] == 4 and summary["updates"] > 0
+    rows = (out / "train.csv").read_text().splitlines()
+    assert len(rows) == 5
+    header = rows[0].split(",")
+    last = dict(zip(header, rows[-1].split(","), strict=True))
+    assert np.isfinite(float(last["loss_actor"])) and np.isfinite(float(last["loss_value"]))
+    assert len((out / "eval.csv").read_text().splitlines()) == 4  # before training, after episodes 2 and 4
+    for name in ("last.pt", "best.pt", "ep0000002.pt", "ep0000004.pt"):
+        assert (out / "checkpoints" / name).is_file()
+    assert (out / "learning_curve.png").stat().st_size > 1000
+    ckpt = load_checkpoint(out / "checkpoints" / "last.pt")
+    first = load_checkpoint(out / "checkpoints" / "ep0000002.pt")
+    k = next(k for k in ckpt["actor"] if k.endswith("weight"))
+    assert not torch.equal(ckpt["actor"][k], first["actor"][k]), "parameters must change while training"
+
+
+def test_resume_and_mismatch_errors(tmp_path):
+    out = tmp_path / "run"
+    train(tiny_cfg(out, "episodes=2", "checkpoint.replay_buffer=true"), out)
+    last = out / "checkpoints" / "last.pt"
+    with pytest.raises(ValueError, match="already holds a run"):
+        Trainer(tiny_cfg(out, "episodes=4"), out)
+    bad = [
+        ("env.n_robots=3", "team size"),
+        ("model.d_model=32", "model.d_model"),
+        ("map_size=48", "map shape"),
+        ("model.memory=none", "model.memory"),
+    ]
+    for override, words in bad:
+        with pytest.raises(CheckpointError, match=words):
+            Trainer(tiny_cfg(tmp_path / "other", override, f"resume={last}"), tmp_path / "other")
+    mtime = last.stat().st_mtime
+    summary = train(tiny_cfg(tmp_path / "more", "episodes=4", f"resume={last}"), tmp_path / "more")
+    assert summary["episodes"] == 4
+    assert last.stat().st_mtime == mtime, "resuming elsewhere must not touch the checkpoint"
+    resumed = load_checkpoint(tmp_path / "more" / "checkpoints" / "last.pt")
+    assert resumed["counters"]["updates"] > load_checkpoint(last)["counters"]["updates"]
+
+
+def test_nan_loss_stops_and_keeps_the_last_good_checkpoint(tmp_path, monkeypatch):
+    out = tmp_path / "run"
+    calls = {"n": 0}
+    forward = MADDPGLoss.forward
+
+    def poisoned(self, td):
+        res = forward(self, td)
+        calls["n"] += 1
+        if calls["n"] > 5:
+            res["loss_value"] = res["loss_value"] * float("nan")
+        return res
+
+    monkeypatch.setattr(MADDPGLoss, "forward", poisoned)
+    with pytest.raises(TrainingError, match="loss_value is nan"):
+        train(tiny_cfg(out, "episodes=50", "checkpoint.every_episodes=1", "eval.every_episodes=0"), out)
+    kept = sorted((out / "checkpoints").glob("ep*.pt"))
+    assert kept and not (out / "checkpoints" / "last.pt").exists()
+    good = load_checkpoint(kept[-1])
+    assert all(torch.isfinite(v).all() for v in good["actor"].values() if v.is_floating_point())
+
+
+def test_wandb_offline_writes_locally(tmp_path, monkeypatch):
+    monkeypatch.setenv("WANDB_SILENT", "true")
+    monkeypatch.delenv("WANDB_API_KEY", raising=False)
+    out = tmp_path / "run"
+    train(
+        tiny_cfg(out, "episodes=2", "logger=wandb", "eval.every_episodes=0", "checkpoint.every_episodes=0"),
+        out,
+    )
+    runs = list((out / "wandb").glob("offline-run-*"))
+    assert runs and any(p.suffix == ".wandb" for p in runs[0].iterdir())
+
+
+def test_bad_training_config_is_named():
+    with pytest.raises(ValueError, match="algo.slice_len"):
+        Trainer(tiny_cfg("unused", "algo.slice_len=3"), pathlib.Path("unused"))
+    with pytest.raises(ValueError, match="model.encoder"):
+        Trainer(tiny_cfg("unused", "model.encoder=mlp"), pathlib.Path("unused"))
+    with pytest.raises(Exception, match="nonexistent"):
+        tiny_cfg("unused", "algo.nonexistent=1")
+
+
+# ------------------------------------------------------------------ the learned method
+def test_policy_method_replays_the_env_episode():
+    """Driving the world with PolicyMethod takes the same decisions as the env + actor."""
+    (actor, _), _ = tiny_models()
+    grid = random_map(3, size=SIZE)
+    cfg = WorldConfig(n_robots=2, sensor_range_m=1.5)
+    env = TransformedEnv(ExplorationEnv(grid, cfg, seed=5), Compose(InitTracker(), primer(actor, 2)))
+    from tensordict.nn import InteractionType, set_interaction_type
+
+    with torch.no_grad(), set_interaction_type(InteractionType.DETERMINISTIC):
+        td = env.rollout(1000, actor)
+    world_seed = env.base_env.world._seed
+    env_metrics = env.base_env.world.metrics()
+    method = PolicyMethod(policy=actor, n_agents=2, map_shape=(SIZE, SIZE))
+    m = run_episode(ExplorationWorld(grid, cfg), method, seed=world_seed)
+    assert m.decisions == env_metrics.decisions == int(td["next", "metrics", "decisions"][-1])
+    assert m.time_s == pytest.approx(env_metrics.time_s)
+
+
+def test_tbde_net_in_tbde_eval(tmp_path):
+    out = tmp_path / "run"
+    train(tiny_cfg(out, "episodes=2", "eval.every_episodes=0"), out)
+    ckpt = out / "checkpoints" / "last.pt"
+    from tbde.evaluation import Sweep, SweepError, random_maps, run_sweep
+
+    def sweep(teams):
+        return Sweep(
+            methods=("tbde_net", "nearest_frontier"),
+            team_sizes=teams,
+            comm_ranges_m=(5.0,),
+            maps=random_maps(2, 500, SIZE),
+            runs=1,
+            world=WorldConfig(sensor_range_m=1.5),
+            method_params={"tbde_net": {"checkpoint": str(ckpt)}},
+        )
+
+    rows = run_sweep(sweep((2,)), tmp_path / "eval", workers=1, progress=False)
+    assert sorted(r["method"] for r in rows) == ["nearest_frontier"] * 2 + ["tbde_net"] * 2
+    with pytest.raises(SweepError, match="trained for 2 robots"):
+        sweep((2, 3)).check()
+    with pytest.raises(ValueError, match="does not exist"):
+        PolicyMethod(checkpoint=str(tmp_path / "missing.pt"))
