@@ -3,6 +3,8 @@
 #   tbde-eval protocol=paper workers=2         the paper's protocol: 100 maps x 10 runs x teams 2,3,4 x 5,8 m
 #   tbde-eval maps=/path/to/floorplans         every image / ROS yaml in a folder instead of random maps
 #   tbde-eval out=runs/eval-small              run into (or resume) a fixed folder
+#   tbde-eval methods=[tbde_net,nearest_frontier,random_frontier] checkpoint=runs/train/<run>/checkpoints/best.pt \
+#             team_sizes=[2] map_size=64 env.sensor_range_m=3      a trained policy beside the baselines
 defaults:
   - env: default
   - protocol: small
@@ -18,6 +20,7 @@ map_seed: 1000000     # evaluation maps: seeds kept apart from training (0..9999
 map_size: 222
 start_seed: 0         # base of the paired start seeds
 method_params: {}     # per method: {next_best_view: {lambda_: 0.5}}
+checkpoint: null      # a tbde-train checkpoint for methods=[tbde_net] (its team size and map size must match)
 workers: 2            # processes
 out: null             # null: Hydra's run folder; an existing folder resumes its sweep
 progress: true

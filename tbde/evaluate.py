@@ -37,9 +37,20 @@ def build_sweep(cfg: DictConfig) -> Sweep:
         maps=maps,
         runs=int(cfg.runs),
         world=WorldConfig.from_dict(env),
-        method_params=OmegaConf.to_container(cfg.method_params, resolve=True),
+        method_params=_method_params(cfg),
         start_seed_base=int(cfg.start_seed),
     )
+
+
+def _method_params(cfg: DictConfig) -> dict:
+    """``method_params`` plus the ``checkpoint=`` shortcut for the learned ``tbde_net`` method."""
+    params = OmegaConf.to_container(cfg.method_params, resolve=True)
+    if cfg.get("checkpoint"):
+        learned = params.setdefault("tbde_net", {})
+        learned.setdefault("checkpoint", str(cfg.checkpoint))
+        if int(cfg.workers) > 1:
+            learned.setdefault("threads", 1)  # one torch thread per worker process
+    return params
 
 
 @hydra.main(config_path=CONFIG_DIR, config_name="eval", version_base="1.3")

@@ -281,6 +281,8 @@ class Trainer:
             logit_reg=float(a.logit_reg),
             discount=str(a.discount),
             loss_function=str(a.loss_function),
+            value_estimator=str(a.value_estimator),
+            lmbda=float(a.lmbda),
         )
         self.updater = SoftUpdate(self.loss, tau=float(a.tau))
         self.opt_actor = torch.optim.Adam(
@@ -411,7 +413,7 @@ class Trainer:
             "model": self.model_cfg,
             "n_agents": self.n,
             "map_shape": list(self.map_shape),
-            "loss": self.loss.state_dict(),
+            "loss": _learned_state(self.loss),
             "actor": self.actor.state_dict(),
             "optim": {"actor": self.opt_actor.state_dict(), "critic": self.opt_critic.state_dict()},
             "counters": dict(self.counters),
@@ -433,7 +435,10 @@ class Trainer:
 
     def _restore(self, ckpt: dict) -> None:
         try:
-            self.loss.load_state_dict(ckpt["loss"])
+            missing, unexpected = self.loss.load_state_dict(ckpt["loss"], strict=False)
+            missing = [k for k in missing if not k.startswith(_ESTIMATOR)]
+            if missing or unexpected:
+                raise RuntimeError(f"missing keys {missing[:5]}, unexpected keys {unexpected[:5]}")
         except RuntimeError as err:
             raise CheckpointError(
                 f"checkpoint {self.cfg.resume}: the weights do not fit this model: {err}"
@@ -571,6 +576,15 @@ class Trainer:
             self.best = {"time_s": res["time_s"], "episode": ep}
             self.save(collector, "best.pt")
         plot_learning_curve(self.out)
+
+
+_ESTIMATOR = "_value_estimator."
+
+
+def _learned_state(loss) -> dict:
+    """The loss module's weights (online and target), without the value estimator's constants
+    (gamma, lambda come from the config, so a resumed run may change them)."""
+    return {k: v for k, v in loss.state_dict().items() if not k.startswith(_ESTIMATOR)}
 
 
 class _EnvFactory:

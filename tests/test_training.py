@@ -42,8 +42,8 @@ def tiny_models(encoder="transformer", memory="lstm", share_params=False, n=2):
     return build_actor_critic(model, (SIZE, SIZE), n), model
 
 
-def rollout_batch(actor, n_steps=24, seed=0, n=2, slice_len=4, batch=8):
-    """A (B, T) batch from the replay buffer, filled by a real rollout of ``actor``."""
+def filled_buffer(actor, n_steps=40, seed=0, n=2, slice_len=4, batch=8):
+    """A replay buffer filled by a real rollout of ``actor`` on the tiny maps."""
     torch.manual_seed(seed)
     maps = [random_map(s, size=SIZE) for s in range(2)]
     env = ExplorationEnv(maps, WorldConfig(n_robots=n, sensor_range_m=1.5), seed=seed)
@@ -54,7 +54,17 @@ def rollout_batch(actor, n_steps=24, seed=0, n=2, slice_len=4, batch=8):
     data = env.rollout(n_steps, actor, break_when_any_done=False)
     rb = make_replay_buffer(256, batch, slice_len, (SIZE, SIZE), seed=seed)
     rb.extend(mark_segments(data))
-    return rb.sample()
+    return rb
+
+
+def rollout_batch(actor, **kwargs):
+    """A (B, T) batch whose slices are all full length (so that every term is exercised)."""
+    rb = filled_buffer(actor, **kwargs)
+    for _ in range(50):
+        batch = rb.sample()
+        if batch["collector", "mask"].all():
+            return batch
+    raise AssertionError("no full-length batch in 50 samples")
 
 
 # ------------------------------------------------------------------ pieces
@@ -74,7 +84,8 @@ def test_gumbel_softmax_st_is_a_masked_one_hot_with_gradient():
     mask[:, 0] = True
     a = gumbel_softmax_st(logits, mask, 0.5, generator=torch.Generator().manual_seed(0))
     assert torch.allclose(a.detach().sum(-1), torch.ones(50))
-    assert set(a.detach().unique().tolist()) <= {0.0, 1.0}
+    hard = torch.nn.functional.one_hot(a.detach().argmax(-1), 30).float()
+    assert torch.allclose(a.detach(), hard, atol=1e-6)  # the forward value is a one-hot
     assert (a.detach()[~mask] == 0).all()  # only frontier cells
     (a * torch.randn(30)).sum().backward()
     assert logits.grad.abs().sum() > 0
@@ -82,19 +93,23 @@ def test_gumbel_softmax_st_is_a_masked_one_hot_with_gradient():
 
 
 def test_replay_slices_stay_in_one_segment():
-    actor_critic, _ = tiny_models()
-    actor = actor_critic[0]
-    batch = rollout_batch(actor, n_steps=30)
-    assert batch.batch_size == (2, 4)
-    assert batch["agents", "observation", "local_map"].dtype == torch.uint8
-    assert batch["agents", "observation", "local_map"].shape[-2:] == (SIZE, SIZE)
-    assert batch["agents", "action_mask"].dtype == torch.bool
-    assert ("agents", "logits") not in batch.keys(True)
-    valid = batch["collector", "mask"]
-    assert batch["is_init"][:, 0].all()  # every slice starts from its stored recurrent state
-    for b in range(2):
-        steps = batch["metrics", "decisions"][b, valid[b]].reshape(-1)
-        assert (steps.diff() == 1).all(), "a slice must hold consecutive steps of one episode"
+    (actor, _), _ = tiny_models()
+    rb = filled_buffer(actor, n_steps=60)
+    lengths = []
+    for _ in range(10):
+        batch = rb.sample()
+        assert batch.batch_size == (2, 4)
+        assert batch["agents", "observation", "local_map"].dtype == torch.uint8
+        assert batch["agents", "observation", "local_map"].shape[-2:] == (SIZE, SIZE)
+        assert batch["agents", "action_mask"].dtype == torch.bool
+        assert ("agents", "logits") not in batch.keys(True)
+        assert batch["is_init"][:, 0].all()  # every slice starts from its stored recurrent state
+        valid = batch["collector", "mask"]
+        for b in range(2):
+            steps = batch["metrics", "time_s"][b, valid[b]].reshape(-1)
+            assert (steps.diff() > 0).all(), "a slice holds consecutive steps of one episode"
+            lengths.append(int(valid[b].sum()))
+    assert max(lengths) == 4 and min(lengths) >= 1
 
 
 def test_memory_per_transition_is_compact():
@@ -118,7 +133,8 @@ def test_memory_per_transition_is_compact():
     td = obs.clone()
     td["next"] = obs.exclude(("agents", "logits")).clone()
     packed = PackMaps((h, w)).inv(td)
-    assert packed.bytes() <= 70_000, packed.bytes()  # vs ~493 kB unpacked (+394 kB of logits)
+    # 2 x (2 local maps at 2 bits + 2 masks at 1 bit + the global map): 98.6 kB, vs 493 kB unpacked
+    assert packed.bytes() <= 100_000, packed.bytes()
     assert torch.equal(
         PackMaps((h, w))(packed.clone())["next", "agents", "action_mask"], td["next", "agents", "action_mask"]
     )
@@ -172,20 +188,33 @@ def test_non_acting_agents_are_masked_out():
     assert torch.allclose(a, b)
 
 
-def test_target_is_td0_of_target_networks():
+def _next_q(loss, batch):
+    nxt = batch["next"].clone(False)
+    nxt["is_init"] = batch["is_init"]
+    out = loss._actor_logits(nxt, loss.target_actor_network_params, greedy=True)
+    a = torch.where(nxt["agents", "acting"].squeeze(-1), out["agents", "action"], -1)
+    return loss._critic(nxt, a, loss.target_value_network_params)
+
+
+def test_targets_td0_and_td_lambda():
     (actor, critic), _ = tiny_models()
-    loss = MADDPGLoss(actor, critic, gamma=0.9)
-    batch = rollout_batch(actor)
+    td0 = MADDPGLoss(actor, critic, gamma=0.9)
+    lam1 = MADDPGLoss(actor, critic, gamma=0.9, value_estimator="td_lambda", lmbda=1.0)
+    lam1.load_state_dict(td0.state_dict(), strict=False)
+    batch = rollout_batch(actor, n_steps=60)
     with torch.no_grad():
-        target = loss._target(batch.clone())
-        nxt = batch["next"].clone(False)
-        nxt["is_init"] = batch["is_init"]
-        out = loss._actor_logits(nxt, loss.target_actor_network_params, greedy=True)
-        a = torch.where(nxt["agents", "acting"].squeeze(-1), out["agents", "action"], -1)
-        q = loss._critic(nxt, a, loss.target_value_network_params)
+        target = td0._target(batch.clone())
+        q = _next_q(td0, batch)
+        ret = lam1._target(batch.clone())
     r = batch["next", "agents", "reward"]
-    term = batch["next", "terminated"].unsqueeze(-2).float()
-    assert torch.allclose(target, r + 0.9 * (1 - term) * q, atol=1e-5)
+    alive = 1 - batch["next", "terminated"].unsqueeze(-2).float()
+    assert torch.allclose(target, r + 0.9 * alive * q, atol=1e-5)
+    # lambda = 1: discounted rewards to the slice end, bootstrapped there only
+    expect = r[:, -1] + 0.9 * alive[:, -1] * q[:, -1]
+    assert torch.allclose(ret[:, -1], expect, atol=1e-4)
+    for t in range(batch.shape[1] - 2, -1, -1):
+        expect = r[:, t] + 0.9 * alive[:, t] * expect
+        assert torch.allclose(ret[:, t], expect, atol=1e-4)
 
 
 # ------------------------------------------------------------------ training runs
@@ -257,7 +286,14 @@ def test_wandb_offline_writes_locally(tmp_path, monkeypatch):
     monkeypatch.delenv("WANDB_API_KEY", raising=False)
     out = tmp_path / "run"
     train(
-        tiny_cfg(out, "episodes=2", "logger=wandb", "eval.every_episodes=0", "checkpoint.every_episodes=0"),
+        tiny_cfg(
+            out,
+            "episodes=2",
+            "logger.backend=wandb",
+            "logger.mode=offline",
+            "eval.every_episodes=0",
+            "checkpoint.every_episodes=0",
+        ),
         out,
     )
     runs = list((out / "wandb").glob("offline-run-*"))

@@ -6,6 +6,8 @@ batch_size: 64           # transitions per update: batch_size / slice_len slices
 slice_len: 8             # LSTM sequences sampled by the SliceSampler
 buffer_size: 10000
 gamma: 0.95
+value_estimator: td0     # td0: TorchRL TD0Estimator | td_lambda: TDLambdaEstimator over the sampled slices
+lmbda: 0.9               # td_lambda only
 discount: step           # step: gamma per decision | time: gamma ** elapsed seconds (semi-MDP)
 tau: 0.01                # SoftUpdate: target <- (1 - tau) target + tau online, after every update
 gumbel_tau: 1.0          # straight-through Gumbel-softmax temperature

@@ -16,6 +16,7 @@ head:
 critic:
   mlp_hidden: [512, 512]
   head_hidden: [256]
+  action_features: true  # also each robot's chosen cell and its offset, next to the map features
 cnn:
   channels: [32, 64, 64, 64]
   pooled: 4

@@ -21,37 +21,95 @@ CRITIC_IN_KEYS = [
 VALUE_KEY = (AGENTS, "state_action_value")
 
 
+def action_features(actions: torch.Tensor, cells: torch.Tensor, map_size) -> torch.Tensor:
+    """(..., 5 n) features of the joint action, differentiable in float (relaxed) actions.
+
+    For each robot j: its action cell's (row / H, col / W), the offset from its own cell
+    ((row - r_j) / H, (col - c_j) / W), and whether it acted. Float actions (..., n, H*W) give the
+    expected coordinates under the (straight-through one-hot) action, so the critic's gradient
+    tells the actor in which direction its choice should move; a non-acting robot (cell index -1,
+    or an all-zero float row) contributes zeros.
+    """
+    h, w = map_size
+    if actions.is_floating_point() and actions.shape[-1] == h * w:
+        rows = torch.arange(h, device=actions.device, dtype=actions.dtype).repeat_interleave(w) / h
+        cols = torch.arange(w, device=actions.device, dtype=actions.dtype).repeat(h) / w
+        acted = actions.sum(-1)
+        pos = torch.stack([actions @ rows, actions @ cols], -1)
+    else:
+        a = actions.long()
+        acted = (a >= 0).to(torch.float32)
+        a = a.clamp(min=0)
+        pos = torch.stack([torch.div(a, w, rounding_mode="floor") / h, (a % w) / w], -1).to(torch.float32)
+        pos = pos * acted.unsqueeze(-1)
+    own = cells.to(pos.dtype) / torch.tensor([h, w], dtype=pos.dtype, device=pos.device)
+    offset = (pos - own) * acted.unsqueeze(-1)
+    return torch.cat([pos, offset, acted.unsqueeze(-1)], -1).flatten(-2)
+
+
 class TBDECritic(nn.Module):
     """CriticChannels (8 layers) -> own encoder -> MLP (as the policy's) -> critic-head MLP -> 1.
 
     ``forward(global_map, cells, goals, action_mask, actions)`` -> (..., n, 1); ``actions`` are
     cell indices (..., n) or per-agent distributions (..., n, H*W) (see ``CriticChannels``).
+
+    How the critic sees the actions (MADDPG: every robot's): the joint-action map layer of
+    ``CriticChannels`` (ones at the chosen cells, as the paper's action-distribution layer) and,
+    with ``action_features=True`` (default), ``action_features`` concatenated to the encoder's
+    output: each robot's chosen cell and its offset from that robot. A one-cell map layer reaches
+    the encoder through per-pixel weights only, so its gradient with respect to other cells is
+    uninformative until every pixel's weight is learned; the coordinates give a smooth one at once.
     """
 
-    def __init__(self, map_size=(222, 222), encoder="transformer", mlp_hidden=(512, 512),
-                 head_hidden=(256,), n_agents: int | None = None, share_params: bool = False,
-                 **encoder_kwargs):
+    def __init__(
+        self,
+        map_size=(222, 222),
+        encoder="transformer",
+        mlp_hidden=(512, 512),
+        head_hidden=(256,),
+        n_agents: int | None = None,
+        share_params: bool = False,
+        action_features: bool = True,
+        **encoder_kwargs,
+    ):
         super().__init__()
         if not share_params and (n_agents is None or n_agents < 1):
             raise ValueError("n_agents (>= 1) is needed for one critic per robot; or set share_params=True")
+        if action_features and (n_agents is None or n_agents < 1):
+            raise ValueError("n_agents (>= 1) is needed for the critic's action features")
+        self.map_size = tuple(map_size)
         self.channels = CriticChannels()
+        self.use_action_features = bool(action_features)
+        extra = 5 * n_agents if action_features else 0
 
-        def tower():
-            enc = make_encoder(encoder, CriticChannels.n_layers, tuple(map_size), **encoder_kwargs)
-            feat = mlp_hidden[-1] if mlp_hidden else enc.out_dim
-            head = nn.Linear(head_hidden[-1] if head_hidden else feat, 1)
-            mlp = make_mlp(enc.out_dim, tuple(mlp_hidden))
-            return nn.Sequential(enc, mlp, make_mlp(feat, tuple(head_hidden)), head)
+        def encoder_copy():
+            return make_encoder(encoder, CriticChannels.n_layers, self.map_size, **encoder_kwargs)
 
         # One critic per robot (MADDPG), each on its own 8-layer stack; or one shared.
-        self.towers = AgentStack(tower, n_agents, share_params, feature_dims=3)
+        self.encoders = AgentStack(encoder_copy, n_agents, share_params, feature_dims=3)
+        enc_dim = self.encoders[0].out_dim
+        feat = mlp_hidden[-1] if mlp_hidden else enc_dim + extra
+
+        def head_copy():
+            return nn.Sequential(
+                make_mlp(enc_dim + extra, tuple(mlp_hidden)),
+                make_mlp(feat, tuple(head_hidden)),
+                nn.Linear(head_hidden[-1] if head_hidden else feat, 1),
+            )
+
+        self.heads = AgentStack(head_copy, n_agents, share_params, feature_dims=1)
 
     def forward(self, global_map, cells, goals, action_mask, actions) -> torch.Tensor:
-        return self.towers(self.channels(global_map, cells, goals, action_mask, actions))
+        z = self.encoders(self.channels(global_map, cells, goals, action_mask, actions))
+        if self.use_action_features:
+            f = action_features(actions, cells, self.map_size)
+            z = torch.cat([z, f.unsqueeze(-2).expand(*z.shape[:-1], f.shape[-1])], -1)
+        return self.heads(z)
 
 
-def make_critic(map_size=(222, 222), encoder="transformer", action_key=(AGENTS, "action"),
-                **kwargs) -> TensorDictModule:
+def make_critic(
+    map_size=(222, 222), encoder="transformer", action_key=(AGENTS, "action"), **kwargs
+) -> TensorDictModule:
     """TensorDictModule writing ("agents", "state_action_value") (..., n, 1)."""
     in_keys = CRITIC_IN_KEYS[:-1] + [action_key]
     return TensorDictModule(TBDECritic(map_size, encoder, **kwargs), in_keys=in_keys, out_keys=[VALUE_KEY])

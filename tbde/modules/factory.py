@@ -83,6 +83,7 @@ def build_actor_critic(cfg: Mapping, map_shape: tuple[int, int], n_agents: int):
         share_params=shared,
         mlp_hidden=tuple(critic_cfg.get("mlp_hidden", cfg["mlp_hidden"])),
         head_hidden=tuple(critic_cfg.get("head_hidden", (256,))),
+        action_features=bool(critic_cfg.get("action_features", True)),
         **enc,
     )
     return actor, critic

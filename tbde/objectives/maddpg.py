@@ -34,7 +34,7 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import InteractionType, TensorDictModule, TensorDictParams, set_interaction_type
 from torchrl.modules import set_recurrent_mode
 from torchrl.objectives import LossModule, ValueEstimators
-from torchrl.objectives.value import TD0Estimator
+from torchrl.objectives.value import TD0Estimator, TDLambdaEstimator
 
 AGENTS = "agents"
 ACTION = (AGENTS, "action")
@@ -46,6 +46,7 @@ REWARD = (AGENTS, "reward")
 DONE, TERMINATED = (AGENTS, "done"), (AGENTS, "terminated")
 STEPS = (AGENTS, "steps_to_next_obs")
 VALID = ("collector", "mask")
+SLICE_END = ("collector", "slice_end")
 
 
 def gumbel_softmax_st(
@@ -91,6 +92,8 @@ class MADDPGLoss(LossModule):
         logit_reg: float = 1e-3,
         discount: str = "step",
         loss_function: str = "l2",
+        value_estimator: str = "td0",
+        lmbda: float = 0.9,
     ):
         super().__init__()
         if not 0.0 <= gamma <= 1.0:
@@ -103,20 +106,33 @@ class MADDPGLoss(LossModule):
             raise ValueError(f"discount must be 'step' or 'time', got {discount!r}")
         if loss_function not in ("l2", "smooth_l1"):
             raise ValueError(f"loss_function must be 'l2' or 'smooth_l1', got {loss_function!r}")
+        if value_estimator not in ("td0", "td_lambda"):
+            raise ValueError(f"value_estimator must be 'td0' or 'td_lambda', got {value_estimator!r}")
+        if not 0.0 <= lmbda <= 1.0:
+            raise ValueError(f"lmbda must be in [0, 1], got {lmbda}")
+        self.lmbda = float(lmbda)
         self.gamma, self.gumbel_tau, self.logit_reg = float(gamma), float(gumbel_tau), float(logit_reg)
         self.discount, self.loss_function = discount, loss_function
         self.convert_to_functional(actor, "actor_network", create_target_params=True)
         self.convert_to_functional(critic, "value_network", create_target_params=True)
-        self.make_value_estimator(ValueEstimators.TD0, gamma=self.gamma)
+        kind = ValueEstimators.TD0 if value_estimator == "td0" else ValueEstimators.TDLambda
+        self.make_value_estimator(kind, gamma=self.gamma)
 
     def make_value_estimator(self, value_type: ValueEstimators = None, **hyperparams):
-        if value_type not in (None, ValueEstimators.TD0):
-            raise NotImplementedError(f"MADDPGLoss uses TD(0) targets, got {value_type}")
-        # value_network=None: the next value comes from the target actor + critic (see _target).
-        self._value_estimator = TD0Estimator(gamma=hyperparams.get("gamma", self.gamma), value_network=None)
-        self._value_estimator.set_keys(
-            value=VALUE, reward=REWARD, done=DONE, terminated=TERMINATED, steps_to_next_obs=STEPS
-        )
+        value_type = value_type or ValueEstimators.TD0
+        gamma = hyperparams.get("gamma", self.gamma)
+        # value_network=None: the next values come from the target actor + critic (see _target).
+        if value_type == ValueEstimators.TD0:
+            est = TD0Estimator(gamma=gamma, value_network=None)
+        elif value_type == ValueEstimators.TDLambda:
+            est = TDLambdaEstimator(  # the loop form: the vectorised one rejects (B, T, n, 1) rewards
+                gamma=gamma, lmbda=hyperparams.get("lmbda", self.lmbda), value_network=None, vectorized=False
+            )
+        else:
+            raise NotImplementedError(f"MADDPGLoss supports TD0 and TDLambda targets, got {value_type}")
+        est.set_keys(value=VALUE, reward=REWARD, done=DONE, terminated=TERMINATED, steps_to_next_obs=STEPS)
+        self._value_estimator = est
+        self.value_type = value_type
         return self
 
     def _forward_value_estimator_keys(self, **kwargs) -> None:  # keys are fixed
@@ -147,6 +163,12 @@ class MADDPGLoss(LossModule):
             done = td.get(("next", "done"))
             n = next_q.shape[-2]
             expand = (*done.shape[:-1], n, 1)
+            # done: where a return stops (episode ends, and slice ends: the SliceSampler marks them
+            # truncated); terminated: where bootstrapping stops.
+            done = done | td.get(("next", "truncated"), torch.zeros_like(done))
+            slice_end = td.get(SLICE_END, None)  # the SliceSampler's batch_time layout marks it here
+            if slice_end is not None:
+                done = done | slice_end.reshape(done.shape)
             td.set(("next", *DONE), done.unsqueeze(-2).expand(expand))
             td.set(("next", *TERMINATED), td.get(("next", "terminated")).unsqueeze(-2).expand(expand))
             if self.discount == "time":
