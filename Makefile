@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 DEV_STAMP := $(VENV)/.installed-dev
 
-.PHONY: run test lint bench clean
+.PHONY: run explore test lint bench clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -19,8 +19,12 @@ $(DEV_STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install -q -e ".[dev]"
 	touch $@ $(STAMP)
 
-# The main job: one nearest-frontier exploration episode; metrics on stdout, a PNG in runs/.
+# The main job: train TBDE-Net with the small preset (<= 15 min on 2 cores) into runs/train/<date>.
 run: $(STAMP)
+	$(BIN)/tbde-train experiment=small
+
+# One nearest-frontier exploration episode; metrics on stdout, a PNG in runs/explore.
+explore: $(STAMP)
 	$(BIN)/tbde-explore --out runs/explore
 
 test: $(DEV_STAMP)

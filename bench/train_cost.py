@@ -94,11 +94,15 @@ def main() -> None:
     # latency: one robot's policy (a 1-robot actor of the same sizes), and the team's step
     solo, _ = build_actor_critic(model, (size, size), 1)
     solo.to(dev).eval()
-    td1 = data[0].clone()
+    td1 = data[0].exclude("next").clone()
     one = td1.clone()
-    one["agents"] = td1["agents"][:1]
-    one["agents", "observation", "teammate_cell"] = td1["agents", "observation", "teammate_cell"][:1, :1]
-    one["agents", "observation", "teammate_goal"] = td1["agents", "observation", "teammate_goal"][:1, :1]
+    del one["agents"]
+    one["agents"] = td1["agents"][:1].clone()
+    for key in ("teammate_cell", "teammate_goal"):
+        one["agents", "observation", key] = td1["agents", "observation", key][:1, :1].clone()
+    one["agents", "observation", "teammate_age"] = td1["agents", "observation", "teammate_age"][
+        :1, :1
+    ].clone()
     torch.set_num_threads(args.latency_threads)
     with torch.no_grad(), set_interaction_type(InteractionType.DETERMINISTIC):
         lat = timed(lambda: solo(one.to(dev)), 10, sync)

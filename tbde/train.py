@@ -37,7 +37,7 @@ from tbde.envs.maps import random_map
 from tbde.envs.world import ExplorationWorld
 from tbde.episode import run_episode
 from tbde.learned import PolicyMethod
-from tbde.methods import NearestFrontier
+from tbde.methods import NearestFrontier, RandomFrontier
 from tbde.modules import primer
 from tbde.modules.factory import build_actor_critic
 from tbde.objectives import MADDPGLoss
@@ -67,6 +67,7 @@ EVAL_COLUMNS = [
     "wall_s",
     "time_s",
     "nf_time_s",
+    "rf_time_s",
     "time_ratio",
     "distance_m",
     "coverage",
@@ -228,6 +229,14 @@ def plot_learning_curve(out: pathlib.Path) -> pathlib.Path | None:
         e = [float(r["episode"]) for r in ev]
         axes[1].plot(e, [float(r["time_s"]) for r in ev], "o-", label="greedy policy, held-out maps")
         axes[1].plot(e, [float(r["nf_time_s"]) for r in ev], "k--", label="nearest frontier, held-out maps")
+        if ev[0].get("rf_time_s"):
+            axes[1].plot(
+                e,
+                [float(r["rf_time_s"]) for r in ev],
+                ":",
+                color="grey",
+                label="random frontier, held-out maps",
+            )
     axes[1].set(xlabel="episode", ylabel="exploration time (s)", title="Exploration time")
     axes[1].legend(fontsize=8)
     fig.tight_layout()
@@ -298,7 +307,7 @@ class Trainer:
         self.counters = {"episodes": 0, "frames": 0, "updates": 0, "wall_s": 0.0}
         self.best = {"time_s": math.inf, "episode": None}
         self.env_rng_states = None
-        self.nf_eval = None
+        self.nf_eval = self.rf_eval = None
         if ckpt is not None:
             self._restore(ckpt)
         self.log = RunLog(out, cfg, self.counters["episodes"] if ckpt is not None else None)
@@ -376,12 +385,16 @@ class Trainer:
 
     # -- evaluation
     def evaluate(self) -> dict:
-        """Greedy policy and nearest frontier on the held-out maps (paired starts)."""
+        """Greedy policy, nearest frontier and random frontier on the held-out maps (paired starts).
+
+        The baselines are run once (their episodes do not change) and kept in checkpoints."""
         method = PolicyMethod(
             policy=self.actor, n_agents=self.n, map_shape=self.map_shape, device=str(self.device)
         )
         if self.nf_eval is None:
             self.nf_eval = [self._episode(NearestFrontier(), k) for k in range(len(self.eval_maps))]
+        if self.rf_eval is None:
+            self.rf_eval = [self._episode(RandomFrontier(seed=k), k) for k in range(len(self.eval_maps))]
         was_training = self.actor.training
         self.actor.eval()
         try:
@@ -393,6 +406,7 @@ class Trainer:
         return {
             "time_s": t,
             "nf_time_s": nf,
+            "rf_time_s": float(np.mean([m.time_s for m in self.rf_eval])),
             "time_ratio": t / nf,
             "distance_m": float(np.mean([m.distance_m for m in ours])),
             "coverage": float(np.mean([m.coverage for m in ours])),
@@ -419,6 +433,7 @@ class Trainer:
             "counters": dict(self.counters),
             "best": dict(self.best),
             "nf_eval": self.nf_eval,
+            "rf_eval": self.rf_eval,
             "rng": {
                 "torch": torch.get_rng_state(),
                 "python": random.getstate(),
@@ -447,7 +462,7 @@ class Trainer:
         self.opt_critic.load_state_dict(ckpt["optim"]["critic"])
         self.counters.update(ckpt["counters"])
         self.best.update(ckpt.get("best", {}))
-        self.nf_eval = ckpt.get("nf_eval")
+        self.nf_eval, self.rf_eval = ckpt.get("nf_eval"), ckpt.get("rf_eval")
         rng = ckpt["rng"]
         torch.set_rng_state(rng["torch"])
         random.setstate(rng["python"])

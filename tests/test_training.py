@@ -351,3 +351,20 @@ def test_tbde_net_in_tbde_eval(tmp_path):
         sweep((2, 3)).check()
     with pytest.raises(ValueError, match="does not exist"):
         PolicyMethod(checkpoint=str(tmp_path / "missing.pt"))
+
+
+def test_multisync_collector_workers(tmp_path):
+    out = tmp_path / "run"
+    summary = train(
+        tiny_cfg(
+            out, "episodes=3", "collector.workers=2", "eval.every_episodes=0", "checkpoint.every_episodes=0"
+        ),
+        out,
+    )
+    assert summary["episodes"] == 3 and summary["updates"] > 0
+    assert (out / "checkpoints" / "last.pt").is_file()
+
+
+def test_unknown_config_group_option_is_named():
+    with pytest.raises(Exception, match="nonexistent"):
+        tiny_cfg("unused", "model=nonexistent")

@@ -1,23 +1,31 @@
 # @package _global_
 # The small preset: trains on a 2-core CPU in <= 15 minutes (tbde-train experiment=small).
-# 9.6 m x 9.6 m maps (96 x 96 at 0.1 m, section 5.1's generator), a 4 m LiDAR, 2 robots, 5 m comm;
-# a 2-layer 64-wide Transformer MFE and a 64-unit LSTM; everything else as the paper's setting.
-map_size: 96
+# 6.4 m x 6.4 m maps (64 x 64 at 0.1 m, section 5.1's generator), a 3 m LiDAR, 2 robots, 5 m comm;
+# a 2-layer 64-wide Transformer MFE over 8 x 8 patches (tokens concatenated, so where things are
+# survives), a 64-unit LSTM; MADDPG with Table 1's batch and buffer, and a lower learning rate
+# (3e-4 instead of 1e-3) and slower targets (tau 0.005): at 1e-3 the greedy policy oscillated.
+map_size: 64
 env:
-  sensor_range_m: 4.0
+  sensor_range_m: 3.0
 model:
   d_model: 64
   n_layers: 2
   n_heads: 4
+  grid: 8
+  pool: flatten
   mlp_hidden: [128]
   lstm_hidden: 64
   head:
-    seed_shape: [4, 24, 24]
+    seed_shape: [4, 16, 16]
     deconv_channels: [8]
   critic:
     mlp_hidden: [128]
     head_hidden: [64]
-episodes: 600
+algo:
+  lr_actor: 3.0e-4
+  lr_critic: 3.0e-4
+  tau: 0.005
+episodes: 2000
 max_minutes: 14
 eval:
   every_episodes: 50
