@@ -543,11 +543,15 @@ class Trainer:
                         self._prune()
                     if bar is not None:
                         bar.update(1)
-                        bar.set_postfix(
-                            ret=f"{np.mean(returns):.1f}",
-                            time_s=f"{np.mean(times):.1f}",
-                            upd=self.counters["updates"],
-                        )
+                        post = {
+                            "ret": f"{np.mean(returns):.1f}",
+                            "time_s": f"{np.mean(times):.1f}",
+                            "upd": self.counters["updates"],
+                        }
+                        if budget is not None:  # the ETA counts episodes; the budget may end the run first
+                            left = max(0.0, budget - (time.perf_counter() - started)) / 60
+                            post["budget_left"] = f"{left:.1f}min"
+                        bar.set_postfix(post)
                     if ep >= total:
                         break
                 if self.counters["episodes"] >= total:
