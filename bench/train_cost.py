@@ -108,15 +108,13 @@ def main() -> None:
         lat = timed(lambda: solo(one.to(dev)), 10, sync)
         team = timed(lambda: actor(td1.clone().to(dev)), 5, sync)
 
-    # env step cost and decisions per episode (nearest frontier on the same maps)
-    nf = [run_episode(ExplorationWorld(m, world_cfg), NearestFrontier(), seed=k) for k, m in enumerate(maps)]
-    world = ExplorationWorld(maps[0], world_cfg)
+    # env step cost and decisions per episode (nearest frontier on the same maps; worlds built first,
+    # and the first map's ground-truth labelling is warmed up, so only the episodes are timed)
+    worlds = [ExplorationWorld(m, world_cfg) for m in maps]
+    run_episode(worlds[0], NearestFrontier(), seed=0)
     t = time.perf_counter()
-    for k in range(3):
-        run_episode(world, NearestFrontier(), seed=k)
-    env_step = (time.perf_counter() - t) / sum(
-        run_episode(world, NearestFrontier(), seed=k).decisions for k in range(3)
-    )
+    nf = [run_episode(w, NearestFrontier(), seed=k) for k, w in enumerate(worlds)]
+    env_step = (time.perf_counter() - t) / sum(m.decisions for m in nf)
     decisions = float(np.mean([m.decisions for m in nf]))
 
     # replay memory per transition

@@ -103,8 +103,6 @@ class PackMaps(Transform):
                     td.set(k, unpack_mask(td.get(k), h * w))
         return td
 
-    _call = forward
-
 
 def mark_segments(data: TensorDictBase) -> TensorDictBase:
     """Flatten a collector batch (…, T) to 1-D, marking the last step of each env's segment.

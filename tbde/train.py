@@ -308,46 +308,29 @@ class Trainer:
         self.best = {"time_s": math.inf, "episode": None}
         self.env_rng_states = None
         self.nf_eval = self.rf_eval = None
+        self.last_eval_episode = None
         if ckpt is not None:
             self._restore(ckpt)
         self.log = RunLog(out, cfg, self.counters["episodes"] if ckpt is not None else None)
         OmegaConf.save(cfg, out / "config.yaml")
 
     # -- environment and collector
-    def make_env(self, worker: int = 0) -> TransformedEnv:
-        env = ExplorationEnv(self.train_maps, self.world_cfg, seed=int(self.cfg.seed) * 1000 + worker)
-        if self.env_rng_states is not None and worker < len(self.env_rng_states):
-            env.core.rng.bit_generator.state = self.env_rng_states[worker]
-        transforms = [InitTracker(), RewardSum(in_keys=[(AGENTS, "reward")], out_keys=[EPISODE_REWARD])]
-        if self.actor.net.lstm is not None:
-            transforms.append(primer(self.actor, self.n))
-        return TransformedEnv(env, Compose(*transforms))
-
     def make_collector(self):
         c = self.cfg.collector
         workers = int(c.workers)
-        if workers == 1:
-            self.env = self.make_env(0)
-            return Collector(
-                self.env,
-                self.actor,
-                frames_per_batch=int(c.frames_per_batch),
-                total_frames=-1,
-                policy_device=self.device,
-                env_device="cpu",
-                storing_device="cpu",
-            )
-        self.env = None
-        fns = [_EnvFactory(self, w) for w in range(workers)]
-        return MultiSyncCollector(
-            fns,
-            self.actor,
+        kwargs = dict(
             frames_per_batch=int(c.frames_per_batch),
             total_frames=-1,
             policy_device=self.device,
             env_device="cpu",
             storing_device="cpu",
         )
+        fns = [_EnvFactory(self, w) for w in range(workers)]
+        if workers == 1:
+            self.env = fns[0]()  # kept: its RNG state goes into checkpoints
+            return Collector(self.env, self.actor, **kwargs)
+        self.env = None
+        return MultiSyncCollector(fns, self.actor, **kwargs)
 
     # -- one MADDPG update
     def update(self) -> dict:
@@ -418,7 +401,7 @@ class Trainer:
         return run_episode(world, method, seed=int(self.cfg.eval.start_seed) + k)
 
     # -- checkpoints
-    def _payload(self, collector) -> dict:
+    def _payload(self) -> dict:
         states = None
         if self.env is not None:
             states = [self.env.base_env.core.rng.bit_generator.state]
@@ -445,8 +428,8 @@ class Trainer:
             payload["replay"] = self.replay.state_dict()
         return payload
 
-    def save(self, collector, name: str) -> pathlib.Path:
-        return save_checkpoint(self.out / "checkpoints" / name, self._payload(collector))
+    def save(self, name: str) -> pathlib.Path:
+        return save_checkpoint(self.out / "checkpoints" / name, self._payload())
 
     def _restore(self, ckpt: dict) -> None:
         try:
@@ -496,7 +479,7 @@ class Trainer:
         every_eval, every_ckpt = int(cfg.eval.every_episodes), int(cfg.checkpoint.every_episodes)
         stop_reason = "episodes"
         if every_eval and self.counters["episodes"] == 0:
-            self._evaluate_and_log(None)  # the untrained greedy policy: the curve's starting point
+            self._evaluate_and_log()  # the untrained greedy policy: the curve's starting point
         try:
             for data in collector:
                 self.counters["frames"] += data.numel()
@@ -537,9 +520,9 @@ class Trainer:
                     times.append(row["time_s"])
                     ep = self.counters["episodes"]
                     if every_eval and ep % every_eval == 0:
-                        self._evaluate_and_log(collector)
+                        self._evaluate_and_log()
                     if every_ckpt and ep % every_ckpt == 0:
-                        self.save(collector, f"ep{ep:07d}.pt")
+                        self.save(f"ep{ep:07d}.pt")
                         self._prune()
                     if bar is not None:
                         bar.update(1)
@@ -564,12 +547,9 @@ class Trainer:
             if bar is not None:
                 bar.close()
         self.counters["wall_s"] = time.perf_counter() - t0
-        if every_eval and (
-            not _read_csv(self.log.files["eval"])
-            or int(float(_read_csv(self.log.files["eval"])[-1]["episode"])) != self.counters["episodes"]
-        ):
-            self._evaluate_and_log(None)
-        last = self.save(None, "last.pt")
+        if every_eval and self.last_eval_episode != self.counters["episodes"]:
+            self._evaluate_and_log()
+        last = self.save("last.pt")
         plot_learning_curve(self.out)
         return {
             "stop": stop_reason,
@@ -579,9 +559,9 @@ class Trainer:
             "best_episode": self.best["episode"],
         }
 
-    def _evaluate_and_log(self, collector) -> None:
+    def _evaluate_and_log(self) -> None:
         res = self.evaluate()
-        ep = self.counters["episodes"]
+        ep = self.last_eval_episode = self.counters["episodes"]
         self.log.write(
             "eval",
             {
@@ -593,7 +573,7 @@ class Trainer:
         )
         if res["time_s"] < self.best["time_s"]:
             self.best = {"time_s": res["time_s"], "episode": ep}
-            self.save(collector, "best.pt")
+            self.save("best.pt")
         plot_learning_curve(self.out)
 
 
@@ -607,20 +587,21 @@ def _learned_state(loss) -> dict:
 
 
 class _EnvFactory:
-    """Picklable env constructor for MultiSyncCollector workers."""
+    """Picklable env constructor (a worker's seed, the resumed RNG state) for the collectors."""
 
     def __init__(self, trainer: Trainer, worker: int):
-        self.maps, self.cfg, self.seed = (
-            trainer.train_maps,
-            trainer.world_cfg,
-            int(trainer.cfg.seed) * 1000 + worker,
-        )
+        self.maps, self.cfg = trainer.train_maps, trainer.world_cfg
+        self.seed = int(trainer.cfg.seed) * 1000 + worker
+        states = trainer.env_rng_states
+        self.rng_state = states[worker] if states is not None and worker < len(states) else None
         self.transforms = [InitTracker(), RewardSum(in_keys=[(AGENTS, "reward")], out_keys=[EPISODE_REWARD])]
         if trainer.actor.net.lstm is not None:
             self.transforms.append(primer(trainer.actor, trainer.n))
 
     def __call__(self) -> TransformedEnv:
         env = ExplorationEnv(self.maps, self.cfg, seed=self.seed)
+        if self.rng_state is not None:
+            env.core.rng.bit_generator.state = self.rng_state
         return TransformedEnv(env, Compose(*[t.clone() for t in self.transforms]))
 
 

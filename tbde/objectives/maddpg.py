@@ -36,12 +36,13 @@ from torchrl.modules import set_recurrent_mode
 from torchrl.objectives import LossModule, ValueEstimators
 from torchrl.objectives.value import TD0Estimator, TDLambdaEstimator
 
-AGENTS = "agents"
-ACTION = (AGENTS, "action")
-MASK = (AGENTS, "action_mask")
+from tbde.modules.critic import VALUE_KEY as VALUE
+from tbde.modules.policy import ACTION_KEY as ACTION
+from tbde.modules.policy import AGENTS
+from tbde.modules.policy import LOGITS_KEY as LOGITS
+from tbde.modules.policy import MASK_KEY as MASK
+
 ACTING = (AGENTS, "acting")
-LOGITS = (AGENTS, "logits")
-VALUE = (AGENTS, "state_action_value")
 REWARD = (AGENTS, "reward")
 DONE, TERMINATED = (AGENTS, "done"), (AGENTS, "terminated")
 STEPS = (AGENTS, "steps_to_next_obs")
