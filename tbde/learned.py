@@ -53,6 +53,7 @@ class PolicyMethod(Method):
         net = getattr(policy, "net", None)
         lstm = getattr(net, "lstm", None)
         self.hidden = None if lstm is None else lstm.lstm.lstm.hidden_size
+        self.distances = bool(getattr(net, "distances", False))  # the planner's path lengths as inputs
         self._state = None
         self._first = True
 
@@ -75,10 +76,10 @@ class PolicyMethod(Method):
     def goals(self, world: ExplorationWorld) -> dict[int, int]:
         if self._first:
             self.check_task(world.n, (world.h, world.w))
-        o = {k: torch.from_numpy(v).to(self.device) for k, v in observe(world).items()}
+        o = {k: torch.from_numpy(v).to(self.device) for k, v in observe(world, self.distances).items()}
         n = world.n
         agents = {
-            "observation": {k: o[k] for k in _OBS},
+            "observation": {k: o[k] for k in _OBS + (("target_distance",) if self.distances else ())},
             "action_mask": o["action_mask"],
             "acting": o["acting"],
         }
@@ -87,7 +88,7 @@ class PolicyMethod(Method):
         td = TensorDict(
             {
                 AGENTS: TensorDict(agents, batch_size=(n,)),
-                "state": {k: o[k] for k in ("global_map", "cells", "goals")},
+                "state": {k: o[k] for k in ("global_map", "cells", "goals", "goal_distance") if k in o},
                 "is_init": torch.tensor([self._first], device=self.device),
             },
             batch_size=(),

@@ -25,6 +25,9 @@ AGENTS = "agents"
 GRID_KEYS = [(AGENTS, "observation", "local_map"), ("state", "global_map")]
 #: Boolean masks stored at 1 bit per cell.
 MASK_KEYS = [(AGENTS, "action_mask")]
+#: Float maps (the planner's path lengths in cells, ``ExplorationEnv(distances=True)``) stored as
+#: float16: 3 significant digits, exact for integers up to 2048, enough for an input feature.
+HALF_KEYS = [(AGENTS, "observation", "target_distance")]
 #: Recomputed by the policy from the observation and recurrent state: never stored.
 DROP_KEYS = [(AGENTS, "logits"), (AGENTS, "embedding"), (AGENTS, "memory"), (AGENTS, "action_log_prob")]
 SEGMENT_END = ("collector", "segment_end")
@@ -88,6 +91,10 @@ class PackMaps(Transform):
                 k = (*p, *key)
                 if k in td.keys(include_nested=True):
                     td.set(k, pack_mask(td.get(k)))
+            for key in HALF_KEYS:
+                k = (*p, *key)
+                if k in td.keys(include_nested=True):
+                    td.set(k, td.get(k).to(torch.float16))
         return td
 
     def forward(self, td: TensorDictBase) -> TensorDictBase:
@@ -101,6 +108,10 @@ class PackMaps(Transform):
                 k = (*p, *key)
                 if k in td.keys(include_nested=True):
                     td.set(k, unpack_mask(td.get(k), h * w))
+            for key in HALF_KEYS:
+                k = (*p, *key)
+                if k in td.keys(include_nested=True):
+                    td.set(k, td.get(k).to(torch.float32))
         return td
 
 

@@ -591,6 +591,7 @@ class _EnvFactory:
 
     def __init__(self, trainer: Trainer, worker: int):
         self.maps, self.cfg = trainer.train_maps, trainer.world_cfg
+        self.distances = trainer.actor.net.distances  # the model's extra observation keys
         self.seed = int(trainer.cfg.seed) * 1000 + worker
         states = trainer.env_rng_states
         self.rng_state = states[worker] if states is not None and worker < len(states) else None
@@ -599,7 +600,7 @@ class _EnvFactory:
             self.transforms.append(primer(trainer.actor, trainer.n))
 
     def __call__(self) -> TransformedEnv:
-        env = ExplorationEnv(self.maps, self.cfg, seed=self.seed)
+        env = ExplorationEnv(self.maps, self.cfg, seed=self.seed, distances=self.distances)
         if self.rng_state is not None:
             env.core.rng.bit_generator.state = self.rng_state
         return TransformedEnv(env, Compose(*[t.clone() for t in self.transforms]))

@@ -392,3 +392,36 @@ def test_torchrl_gym_env_wrapper():
     r = env.rollout(200)
     assert r["next", "done"][-1].item()
     assert masked_action_ok(r["action_mask"], r["action"])[r["acting"]].all()
+
+
+# ------------------------------------------------------------------------------ path-length keys
+def test_distances_are_the_planners_path_lengths():
+    env = ExplorationEnv(small_map(), cfg(), seed=3, distances=True)
+    check_env_specs(env, seed=3)
+    assert "target_distance" not in make_env().reset()["agents", "observation"].keys()
+    td = env.reset()
+    res = env.config.dt_s * env.config.speed_mps / small_map().resolution  # cells per tick
+    kept = 0
+    for _ in range(30):
+        world = env.world
+        d = td["agents", "observation", "target_distance"]
+        for i in range(env.n_agents):
+            if i in world.asking:
+                targets = world.targets(i)
+                assert torch.allclose(d[i, targets.cells].double(), torch.from_numpy(targets.distances))
+                assert int((d[i] > 0).sum()) == len(targets)  # 0 off the targets
+            else:
+                assert (d[i] == 0).all()
+        assert (td["state", "goal_distance"][td[ACTING_KEY]] == 0).all()  # an acting robot has no goal yet
+        before = td["state", "goal_distance"].clone()
+        goals = env.world.goals().copy()
+        td = env.step(MaskedRandomPolicy(seed=0)(td))["next"]
+        if td["done"]:
+            break
+        ticks = round(float(td["elapsed_s"]) / env.config.dt_s)
+        for i in range(env.n_agents):  # a robot that kept its goal got closer by what it travelled
+            if not bool(td[ACTING_KEY][i]) and (env.world.goals()[i] == goals[i]).all() and before[i] > 0:
+                assert float(td["state", "goal_distance"][i]) == pytest.approx(
+                    max(0.0, float(before[i]) - ticks * res), abs=1e-3)
+                kept += 1
+    assert kept > 0

@@ -179,3 +179,62 @@ def test_other_map_sizes_are_padded(size):
     policy = make_policy(map_size=size, memory="none", n_agents=2, **SMALL)
     out = policy(make_obs(h=size[0], w=size[1]))
     assert out["agents", "logits"].shape == (1, 2, size[0] * size[1])
+
+
+# ------------------------------------------------------------------ path-length inputs (not in the paper)
+def test_distance_layers_and_action_features():
+    from tbde.modules.critic import action_features
+
+    h, w, n = 4, 5, 2
+    lm = torch.full((n, h, w), 200, dtype=torch.uint8)
+    cell = torch.tensor([[0, 0], [3, 4]])
+    tc = torch.full((n, n, 2), -1)
+    mask = torch.zeros(n, h * w, dtype=torch.bool)
+    mask[0, [3, 7]] = True
+    mask[1, 19] = True  # robot 1 is not acting: the placeholder at its own cell
+    dist = torch.zeros(n, h * w)
+    dist[0, [3, 7]] = torch.tensor([3.0, 4.0])
+    x = PolicyChannels(distances=True)(lm, cell, tc, tc, mask, dist)
+    assert x.shape == (n, 8, h, w)
+    assert torch.equal(x[0, 7].flatten(), dist[0] / 5) and x[1, 7].sum() == 0
+    with pytest.raises(ValueError, match="target_distance"):
+        PolicyChannels(distances=True)(lm, cell, tc, tc, mask)
+    goals = torch.tensor([[-1, -1], [2, 2]])
+    y = CriticChannels(distances=True)(lm[0], cell, goals, mask, torch.tensor([7, -1]), dist)
+    assert y.shape == (n, 9, h, w) and torch.equal(y[0, 8].flatten(), dist[0] / 5)
+
+    goal_dist = torch.tensor([[0.0], [6.5]])
+    f = action_features(torch.tensor([7, -1]), cell, (h, w), dist, goal_dist).reshape(n, 6)
+    # robot 0 travels to its chosen target (4 cells), robot 1 keeps its goal (6.5 cells still to go)
+    assert f[:, 5].tolist() == pytest.approx([4.0 / 5, 6.5 / 5])
+    relaxed = torch.nn.functional.one_hot(torch.tensor([7, 0]), h * w).float() * torch.tensor([[1.0], [0.0]])
+    relaxed.requires_grad_(True)
+    g = action_features(relaxed, cell, (h, w), dist, goal_dist).reshape(n, 6)
+    assert torch.allclose(g.detach(), f)  # cell index and one-hot agree
+    g[0, 5].backward()  # d(chosen path length)/d(action) = every target's path length
+    assert torch.allclose(relaxed.grad[0], dist[0] / 5)
+
+
+def test_skip_head_logit_follows_the_cell_it_is_at():
+    """With head.skip a cell's logit sees that cell's input layers: changing one target's path
+    length changes logits only within the last conv's 3 x 3 window around it."""
+    torch.manual_seed(0)
+    actor = make_policy(map_size=(24, 24), memory="none", n_agents=2, distances=True,
+                        **{**SMALL, "head_kwargs": {**SMALL["head_kwargs"], "skip": True}})
+    td = make_obs(batch=(1,))
+    dist = torch.zeros(1, 2, 24 * 24)
+    dist[0, 0, 5] = 10.0
+    td["agents", "observation", "target_distance"] = dist
+    net = actor.net
+    with torch.no_grad():
+        net.head.heads[0].out.weight[:, :-1] = 0.0  # isolate the path-length input (last layer)
+        net.head.heads[0].out.weight[:, -1] = 0.0
+        net.head.heads[0].out.weight[0, -1, 1, 1] = -1.0  # centre tap: logit = -distance / 24
+        a = actor(td.clone())["agents", "logits"]
+        td["agents", "observation", "target_distance"][0, 0, 5] = 2.0
+        b = actor(td.clone())["agents", "logits"]
+        assert torch.equal(net(*[td[k] for k in net.obs_keys]), b)
+    diff = (a - b)[0, 0].reshape(24, 24).abs() > 1e-6
+    assert diff.nonzero().tolist() == [[0, 5]]
+    assert (a - b)[0, 0, 5].item() == pytest.approx(-8.0 / 24)
+    assert torch.equal(a[0, 1], b[0, 1])  # robot 1's own head is untouched

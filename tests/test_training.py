@@ -32,9 +32,11 @@ def tiny_cfg(out, *overrides):
         return compose("train", overrides=["experiment=tiny", f"out={out}", *overrides])
 
 
-def tiny_models(encoder="transformer", memory="lstm", share_params=False, n=2):
+def tiny_models(encoder="transformer", memory="lstm", share_params=False, n=2, distances=False):
+    extra = ["model.distances=true", "model.head.skip=true"] if distances else []
     cfg = tiny_cfg(
-        "unused", f"model.encoder={encoder}", f"model.memory={memory}", f"model.share_params={share_params}"
+        "unused", f"model.encoder={encoder}", f"model.memory={memory}", f"model.share_params={share_params}",
+        *extra,
     )
     from omegaconf import OmegaConf
 
@@ -46,7 +48,8 @@ def filled_buffer(actor, n_steps=40, seed=0, n=2, slice_len=4, batch=8):
     """A replay buffer filled by a real rollout of ``actor`` on the tiny maps."""
     torch.manual_seed(seed)
     maps = [random_map(s, size=SIZE) for s in range(2)]
-    env = ExplorationEnv(maps, WorldConfig(n_robots=n, sensor_range_m=1.5), seed=seed)
+    env = ExplorationEnv(maps, WorldConfig(n_robots=n, sensor_range_m=1.5), seed=seed,
+                         distances=actor.net.distances)
     transforms = [InitTracker()]
     if actor.net.lstm is not None:
         transforms.append(primer(actor, n))
@@ -76,6 +79,19 @@ def test_pack_roundtrip_and_size():
     mask = torch.rand(3, 2, 1517, generator=g) < 0.3
     assert torch.equal(unpack_mask(pack_mask(mask), 1517), mask)
     assert pack_mask(mask).shape[-1] == -(-1517 // 8)
+
+
+def test_pack_keeps_path_lengths_to_half_precision():
+    from tbde.replay import PackMaps
+
+    d = torch.zeros(2, 40 * 40)
+    d[0, [3, 700]] = torch.tensor([17.0, 31.414213])
+    td = TensorDict({"agents": TensorDict({"observation": {"target_distance": d}}, batch_size=(2,))})
+    packed = PackMaps((40, 40)).inv(td.clone())
+    assert packed["agents", "observation", "target_distance"].dtype == torch.float16
+    back = PackMaps((40, 40))(packed)["agents", "observation", "target_distance"]
+    assert back.dtype == torch.float32 and back[0, 3] == 17.0 and (back[1] == 0).all()
+    assert back[0, 700] == pytest.approx(31.414213, abs=0.02)
 
 
 def test_gumbel_softmax_st_is_a_masked_one_hot_with_gradient():
@@ -142,16 +158,18 @@ def test_memory_per_transition_is_compact():
 
 # ------------------------------------------------------------------ loss
 @pytest.mark.parametrize(
-    "encoder,memory,share",
+    "encoder,memory,share,distances",
     [
-        ("transformer", "lstm", False),
-        ("transformer", "none", True),
-        ("cnn", "lstm", True),
-        ("cnn", "none", False),
+        ("transformer", "lstm", False, False),
+        ("transformer", "none", True, False),
+        ("cnn", "lstm", True, False),
+        ("cnn", "none", False, False),
+        ("transformer", "lstm", False, True),
+        ("cnn", "none", True, True),
     ],
 )
-def test_every_combination_trains_one_step(encoder, memory, share):
-    (actor, critic), _ = tiny_models(encoder, memory, share)
+def test_every_combination_trains_one_step(encoder, memory, share, distances):
+    (actor, critic), _ = tiny_models(encoder, memory, share, distances=distances)
     loss = MADDPGLoss(actor, critic)
     batch = rollout_batch(actor)
     out = loss(batch)
@@ -163,6 +181,8 @@ def test_every_combination_trains_one_step(encoder, memory, share):
     changed = {k for k, v in loss.named_parameters() if not torch.equal(v.detach(), before[k])}
     assert any(k.startswith("actor_network_params") for k in changed)
     assert any(k.startswith("value_network_params") for k in changed)
+    if distances:  # the skip conv's weights on the path-length layer are trained too
+        assert any("out.weight" in k and k.startswith("actor_network_params") for k in changed)
 
 
 def test_non_acting_agents_are_masked_out():
@@ -310,12 +330,14 @@ def test_bad_training_config_is_named():
 
 
 # ------------------------------------------------------------------ the learned method
-def test_policy_method_replays_the_env_episode():
+@pytest.mark.parametrize("distances", [False, True])
+def test_policy_method_replays_the_env_episode(distances):
     """Driving the world with PolicyMethod takes the same decisions as the env + actor."""
-    (actor, _), _ = tiny_models()
+    (actor, _), _ = tiny_models(distances=distances)
     grid = random_map(3, size=SIZE)
     cfg = WorldConfig(n_robots=2, sensor_range_m=1.5)
-    env = TransformedEnv(ExplorationEnv(grid, cfg, seed=5), Compose(InitTracker(), primer(actor, 2)))
+    env = TransformedEnv(ExplorationEnv(grid, cfg, seed=5, distances=distances),
+                         Compose(InitTracker(), primer(actor, 2)))
     from tensordict.nn import InteractionType, set_interaction_type
 
     with torch.no_grad(), set_interaction_type(InteractionType.DETERMINISTIC):

@@ -8,11 +8,14 @@ n_layers: 4
 n_heads: 8
 grid: 3                  # 3x3 patches (74x74 at 222x222)
 pool: mean               # mean: average the grid x grid tokens | flatten: concatenate them (keeps where)
+distances: false         # true (not in the paper): the planner's path length to each target as one more
+                         # input layer of actor and critic, and in the critic's action features
 mlp_hidden: [512, 512]
 lstm_hidden: 512
 head:
   seed_shape: [5, 64, 64]
   deconv_channels: [32, 16]
+  skip: false            # true (not in the paper): the last conv also sees the input layers at each cell
 critic:
   mlp_hidden: [512, 512]
   head_hidden: [256]

@@ -120,9 +120,9 @@ class ExplorationCore:
         return self.world
 
     # --------------------------------------------------------- observations
-    def observe(self) -> dict[str, np.ndarray]:
-        """Fresh numpy arrays of the current state (nothing aliases the world)."""
-        return observe(self._world())
+    def observe(self, distances: bool = False) -> dict[str, np.ndarray]:
+        """Fresh numpy arrays of the current state (nothing aliases the world); see `observe`."""
+        return observe(self._world(), distances)
 
     def metrics(self) -> tuple[EpisodeMetrics | None, dict[str, float]]:
         """Running scalar metrics; the full EpisodeMetrics (and overlap) once the episode is over."""
@@ -174,10 +174,13 @@ class ExplorationCore:
         return self._world().step(goals), replaced
 
 
-def observe(world: ExplorationWorld) -> dict[str, np.ndarray]:
+def observe(world: ExplorationWorld, distances: bool = False) -> dict[str, np.ndarray]:
     """The env's observation arrays of `world` (see `tbde.envs.exploration_env`); fresh copies.
 
     Shared by the envs and by learned methods that drive an `ExplorationWorld` directly.
+    ``distances`` adds the planner's path lengths (cells): "target_distance" float32 (n, H*W), from
+    each acting robot to each of its targets (0 elsewhere and for non-acting robots), and
+    "goal_distance" float32 (n, 1), what each robot still has to travel to its goal (0: none).
     """
     n, h, w = world.n, world.h, world.w
     cells = world.cells()
@@ -189,13 +192,21 @@ def observe(world: ExplorationWorld) -> dict[str, np.ndarray]:
     asking = world.asking
     acting = np.zeros((n, 1), dtype=bool)
     mask = np.zeros((n, h * w), dtype=bool)
+    dist = np.zeros((n, h * w), dtype=np.float32) if distances else None
     for i in range(n):
         if i in asking:
             acting[i, 0] = True
-            mask[i, world.targets(i).cells] = True
+            targets = world.targets(i)
+            mask[i, targets.cells] = True
+            if distances:
+                dist[i, targets.cells] = targets.distances
         else:  # placeholder: a masked distribution never sees an all-False row
             mask[i, cells[i, 0] * w + cells[i, 1]] = True
-    return {
+    extra = {}
+    if distances:
+        extra = {"target_distance": dist,
+                 "goal_distance": world.remaining_path().astype(np.float32).reshape(n, 1)}
+    return {**extra,
         "local_map": local, "cell": cells.astype(np.int64), "teammate_cell": mate_cell,
         "teammate_goal": mate_goal, "teammate_age": mate_age, "action_mask": mask, "acting": acting,
         "global_map": np.array(world.global_map, dtype=np.uint8), "cells": cells.astype(np.int64),

@@ -21,6 +21,11 @@ Keys (compact: maps uint8, masks bool; ~0.25 MB per observation at 222 x 222 wit
 - ("agents", "acting"): bool (n, 1). The robot must choose a goal now.
 - ("state", "global_map") uint8 (H, W), ("state", "cells") / ("state", "goals") int64 (n, 2): the
   server's view, for centralized critics (goals -1 where none).
+- With ``distances=True`` (for models that take the planner's path lengths; see
+  `tbde.envs.core.observe`): ("agents", "observation", "target_distance") float32 (n, H*W), the
+  shortest-path length in cells from each acting robot to each of its targets (0 elsewhere and
+  for non-acting robots), and ("state", "goal_distance") float32 (n, 1), the path each robot still
+  has to travel to its goal (0: none).
 - ("agents", "action"): int64 (n,), Categorical(H*W, mask=...). A flat cell index r * W + c. The
   spec's mask is kept equal to ("agents", "action_mask") after every reset and step.
 - ("agents", "reward"): float32 (n, 1). The team reward, repeated per agent.
@@ -77,16 +82,18 @@ class ExplorationEnv(EnvBase):
     `maps`: a GridMap, a list of GridMaps of one shape (each reset picks one uniformly at random
     with the env's Generator), or a callable ``seed -> GridMap`` (called once with seed 0 to learn
     the shape, then with a drawn seed at every reset). `config`: WorldConfig (default: its
-    defaults). `seed`: seeds the Generator (None: fresh entropy).
+    defaults). `seed`: seeds the Generator (None: fresh entropy). `distances`: also emit the
+    planner's path lengths ("target_distance", "goal_distance").
 
     ``env.world`` is the current episode's ExplorationWorld; ``env.world.metrics()`` stays
     available after a done until the next reset.
     """
 
     def __init__(self, maps: MapSource, config: WorldConfig | None = None, seed: int | None = None,
-                 device="cpu"):
+                 device="cpu", distances: bool = False):
         super().__init__(device=device, batch_size=torch.Size([]))
         self.core = ExplorationCore(maps, config, seed)
+        self.distances = bool(distances)
         self.config = self.core.config
         self.n_agents = n = self.core.n
         h, w = self.core.h, self.core.w
@@ -142,6 +149,11 @@ class ExplorationEnv(EnvBase):
             },
             device=dev,
         )
+        if self.distances:
+            agent_obs = self.full_observation_spec[AGENTS, "observation"]
+            agent_obs["target_distance"] = Unbounded(shape=(n, h * w), dtype=torch.float32, device=dev)
+            self.full_observation_spec["state", "goal_distance"] = Unbounded(
+                shape=(n, 1), dtype=torch.float32, device=dev)
         self.full_action_spec = Composite(
             {AGENTS: Composite({"action": Categorical(h * w, shape=(n,), dtype=torch.int64, device=dev)},
                                shape=(n,), device=dev)},
@@ -158,6 +170,14 @@ class ExplorationEnv(EnvBase):
 
     # ------------------------------------------------------------------ API
     @property
+    def _dist_obs(self) -> tuple[str, ...]:
+        return ("target_distance",) if self.distances else ()
+
+    @property
+    def _dist_state(self) -> tuple[str, ...]:
+        return ("goal_distance",) if self.distances else ()
+
+    @property
     def world(self) -> ExplorationWorld | None:
         """The current episode's world (None before the first reset)."""
         return self.core.world
@@ -166,7 +186,7 @@ class ExplorationEnv(EnvBase):
         self.core.seed(seed)
 
     def _observation(self) -> TensorDict:
-        o = {k: torch.from_numpy(v) for k, v in self.core.observe().items()}
+        o = {k: torch.from_numpy(v) for k, v in self.core.observe(self.distances).items()}
         mask = o["action_mask"]
         self.full_action_spec[ACTION_KEY].update_mask(mask)
         _, metrics = self.core.metrics()
@@ -175,13 +195,14 @@ class ExplorationEnv(EnvBase):
             {
                 AGENTS: TensorDict(
                     {
-                        "observation": TensorDict({k: o[k] for k in _AGENT_OBS}, batch_size=(n,)),
+                        "observation": TensorDict({k: o[k] for k in _AGENT_OBS + self._dist_obs},
+                                                  batch_size=(n,)),
                         "action_mask": mask,
                         "acting": o["acting"],
                     },
                     batch_size=(n,),
                 ),
-                "state": TensorDict({k: o[k] for k in _STATE}),
+                "state": TensorDict({k: o[k] for k in _STATE + self._dist_state}),
                 "metrics": TensorDict({
                     **{k: torch.tensor([metrics[k]], dtype=torch.float32) for k in METRIC_FLOAT_KEYS},
                     **{k: torch.tensor([metrics[k]], dtype=torch.int64) for k in METRIC_INT_KEYS},

@@ -341,6 +341,18 @@ class ExplorationWorld:
                 out[i] = pa
         return out
 
+    def remaining_path(self) -> np.ndarray:
+        """float64 (n,): path length (cells) each robot still has to travel to its goal; 0 if none."""
+        out = np.zeros(self.n)
+        for i in range(self.n):
+            k, end = self._path_idx[i], self._path_len[i]
+            if self._goal[i] < 0 or k + 1 >= end:
+                continue
+            p = self._path[i, k:end]
+            steps = np.hypot(np.diff(p // self.w), np.diff(p % self.w))
+            out[i] = max(0.0, float(steps.sum()) - float(self._seg_prog[i]))
+        return out
+
     def goals(self) -> np.ndarray:
         """int64 (n, 2): each robot's current goal cell, (-1, -1) for none."""
         g = self._goal

@@ -28,9 +28,10 @@ class AgentStack(nn.Module):
     def __getitem__(self, i: int) -> nn.Module:
         return self.copies[0 if self.shared else i]
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, *extra: torch.Tensor) -> torch.Tensor:
+        """``extra`` inputs (any feature dims) share ``x``'s leading dims, agent dim included."""
         if self.shared:
-            return self.copies[0](x)
+            return self.copies[0](x, *extra)
         d = x.dim() - self.feature_dims - 1
         if d < 0 or x.shape[d] != self.n_agents:
             raise ValueError(
@@ -38,4 +39,5 @@ class AgentStack(nn.Module):
                 f"feature dims, got shape {tuple(x.shape)}"
             )
         # unbind: one backward op (a stack) instead of n full-size zero-filled select gradients
-        return torch.stack([m(xi) for m, xi in zip(self.copies, x.unbind(d), strict=True)], dim=d)
+        parts = zip(*(t.unbind(d) for t in (x, *extra)), strict=True)
+        return torch.stack([m(*xi) for m, xi in zip(self.copies, parts, strict=True)], dim=d)

@@ -32,6 +32,11 @@ CRITIC_LAYERS = (
 )
 
 
+def distance_layer(target_distance: torch.Tensor, h: int, w: int) -> torch.Tensor:
+    """The planner's path lengths (cells) to the targets, scaled by the map's longer side."""
+    return target_distance.to(torch.float32) / max(h, w)
+
+
 def _one_hot_cells(cells: torch.Tensor, valid: torch.Tensor, h: int, w: int) -> torch.Tensor:
     """Binary (..., H*W): 1 at every valid cell of ``cells`` (..., k, 2), summed over k then clipped."""
     idx = (cells[..., 0] * w + cells[..., 1]).clamp(0, h * w - 1).long()
@@ -63,11 +68,17 @@ class PolicyChannels(nn.Module):
     Inputs: ``local_map`` uint8 (..., n, H, W) (0 unknown / 100 obstacle / 200 free),
     ``cell`` (..., n, 2), ``teammate_cell`` and ``teammate_goal`` (..., n, n, 2),
     ``action_mask`` bool (..., n, H*W).
+
+    ``distances=True`` (not in the paper) adds an 8th layer from ``target_distance`` (..., n, H*W):
+    the planner's path length to each target cell (``distance_layer``), 0 elsewhere.
     """
 
-    n_layers = len(POLICY_LAYERS)
+    def __init__(self, distances: bool = False):
+        super().__init__()
+        self.distances = bool(distances)
+        self.n_layers = len(POLICY_LAYERS) + int(self.distances)
 
-    def forward(self, local_map, cell, teammate_cell, teammate_goal, action_mask):
+    def forward(self, local_map, cell, teammate_cell, teammate_goal, action_mask, target_distance=None):
         h, w = local_map.shape[-2:]
         n = local_map.shape[-3]
         lead = local_map.shape[:-2]
@@ -76,8 +87,17 @@ class PolicyChannels(nn.Module):
         mates = _one_hot_cells(teammate_cell, _valid(teammate_cell, h, w) & others, h, w)
         goals = _one_hot_cells(teammate_goal, _valid(teammate_goal, h, w) & others, h, w)
         flat = [own, action_mask.to(torch.float32), mates, goals]
+        if self.distances:
+            flat.append(distance_layer(_required(target_distance), h, w))
         layers = _map_layers(local_map) + [x.reshape(*lead, h, w) for x in flat]
         return torch.stack(layers, dim=-3)
+
+
+def _required(target_distance):
+    if target_distance is None:
+        raise ValueError("these channels were built with distances=True: pass target_distance "
+                         "(the env's ('agents', 'observation', 'target_distance'), ExplorationEnv(distances=True))")
+    return target_distance
 
 
 class CriticChannels(nn.Module):
@@ -96,11 +116,17 @@ class CriticChannels(nn.Module):
 
     Inputs: ``global_map`` uint8 (..., H, W); ``cells``, ``goals`` (..., n, 2); ``action_mask``
     bool (..., n, H*W); ``actions`` int (..., n) or float (..., n, H*W).
+
+    ``distances=True`` adds a 9th layer: agent i's path lengths to its targets (``target_distance``
+    (..., n, H*W), as ``PolicyChannels``).
     """
 
-    n_layers = len(CRITIC_LAYERS)
+    def __init__(self, distances: bool = False):
+        super().__init__()
+        self.distances = bool(distances)
+        self.n_layers = len(CRITIC_LAYERS) + int(self.distances)
 
-    def forward(self, global_map, cells, goals, action_mask, actions):
+    def forward(self, global_map, cells, goals, action_mask, actions, target_distance=None):
         h, w = global_map.shape[-2:]
         n = cells.shape[-2]
         lead = cells.shape[:-1]  # (..., n)
@@ -120,5 +146,7 @@ class CriticChannels(nn.Module):
             joint = joint.clamp_(max=1.0)
         joint = joint.unsqueeze(-2).expand(*lead, h * w)
         flat = [own, action_mask.to(torch.float32), pos, tgt, joint]
+        if self.distances:
+            flat.append(distance_layer(_required(target_distance), h, w))
         layers = maps + [x.reshape(*lead, h, w) for x in flat]
         return torch.stack(layers, dim=-3)

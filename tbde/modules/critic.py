@@ -7,9 +7,9 @@ from tensordict.nn import TensorDictModule
 from torch import nn
 
 from tbde.modules.agents import AgentStack
-from tbde.modules.channels import CriticChannels
+from tbde.modules.channels import CriticChannels, distance_layer
 from tbde.modules.mfe import make_encoder
-from tbde.modules.policy import AGENTS, make_mlp
+from tbde.modules.policy import AGENTS, DISTANCE_KEY, make_mlp
 
 CRITIC_IN_KEYS = [
     ("state", "global_map"),
@@ -19,16 +19,31 @@ CRITIC_IN_KEYS = [
     (AGENTS, "action"),
 ]
 VALUE_KEY = (AGENTS, "state_action_value")
+#: With ``distances=True``: each robot's path still to travel to its goal (the env's key).
+GOAL_DISTANCE_KEY = ("state", "goal_distance")
 
 
-def action_features(actions: torch.Tensor, cells: torch.Tensor, map_size) -> torch.Tensor:
-    """(..., 5 n) features of the joint action, differentiable in float (relaxed) actions.
+def critic_in_keys(distances: bool = False, action_key=(AGENTS, "action")) -> list:
+    """The critic's keys in ``TBDECritic.forward``'s order (the action last)."""
+    extra = [DISTANCE_KEY, GOAL_DISTANCE_KEY] if distances else []
+    return CRITIC_IN_KEYS[:-1] + extra + [action_key]
+
+
+def action_features(actions: torch.Tensor, cells: torch.Tensor, map_size, target_distance=None,
+                    goal_distance=None) -> torch.Tensor:
+    """(..., 5 n) features of the joint action (6 n with distances), differentiable in float
+    (relaxed) actions.
 
     For each robot j: its action cell's (row / H, col / W), the offset from its own cell
     ((row - r_j) / H, (col - c_j) / W), and whether it acted. Float actions (..., n, H*W) give the
     expected coordinates under the (straight-through one-hot) action, so the critic's gradient
     tells the actor in which direction its choice should move; a non-acting robot (cell index -1,
     or an all-zero float row) contributes zeros.
+
+    With ``target_distance`` (..., n, H*W) and ``goal_distance`` (..., n, 1) (path lengths in
+    cells, ``ExplorationEnv(distances=True)``): also the path robot j will travel, scaled as
+    ``distance_layer``: to its chosen cell if it acted (the expected length under a float action,
+    so the gradient favours every shorter target at once), else to the goal it keeps.
     """
     h, w = map_size
     if actions.is_floating_point() and actions.shape[-1] == h * w:
@@ -44,7 +59,16 @@ def action_features(actions: torch.Tensor, cells: torch.Tensor, map_size) -> tor
         pos = pos * acted.unsqueeze(-1)
     own = cells.to(pos.dtype) / torch.tensor([h, w], dtype=pos.dtype, device=pos.device)
     offset = (pos - own) * acted.unsqueeze(-1)
-    return torch.cat([pos, offset, acted.unsqueeze(-1)], -1).flatten(-2)
+    feats = [pos, offset, acted.unsqueeze(-1)]
+    if target_distance is not None:
+        d = target_distance.to(pos.dtype)
+        if actions.is_floating_point() and actions.shape[-1] == h * w:
+            chosen = (actions * d).sum(-1)
+        else:
+            chosen = d.gather(-1, actions.long().clamp(min=0).unsqueeze(-1)).squeeze(-1) * acted
+        travel = chosen + (1.0 - acted) * goal_distance.to(pos.dtype).squeeze(-1)
+        feats.append(distance_layer(travel, h, w).unsqueeze(-1))
+    return torch.cat(feats, -1).flatten(-2)
 
 
 class TBDECritic(nn.Module):
@@ -70,6 +94,7 @@ class TBDECritic(nn.Module):
         n_agents: int | None = None,
         share_params: bool = False,
         action_features: bool = True,
+        distances: bool = False,
         **encoder_kwargs,
     ):
         super().__init__()
@@ -78,12 +103,13 @@ class TBDECritic(nn.Module):
         if action_features and (n_agents is None or n_agents < 1):
             raise ValueError("n_agents (>= 1) is needed for the critic's action features")
         self.map_size = tuple(map_size)
-        self.channels = CriticChannels()
+        self.distances = bool(distances)
+        self.channels = CriticChannels(self.distances)
         self.use_action_features = bool(action_features)
-        extra = 5 * n_agents if action_features else 0
+        extra = (5 + int(self.distances)) * n_agents if action_features else 0
 
         def encoder_copy():
-            return make_encoder(encoder, CriticChannels.n_layers, self.map_size, **encoder_kwargs)
+            return make_encoder(encoder, self.channels.n_layers, self.map_size, **encoder_kwargs)
 
         # One critic per robot (MADDPG), each on its own 8-layer stack; or one shared.
         self.encoders = AgentStack(encoder_copy, n_agents, share_params, feature_dims=3)
@@ -99,10 +125,17 @@ class TBDECritic(nn.Module):
 
         self.heads = AgentStack(head_copy, n_agents, share_params, feature_dims=1)
 
-    def forward(self, global_map, cells, goals, action_mask, actions) -> torch.Tensor:
-        z = self.encoders(self.channels(global_map, cells, goals, action_mask, actions))
+    def forward(self, global_map, cells, goals, action_mask, *rest) -> torch.Tensor:
+        """``rest``: (target_distance, goal_distance, actions) with distances, else (actions,)."""
+        *dist, actions = rest
+        if len(dist) != 2 * int(self.distances):
+            raise ValueError(f"TBDECritic(distances={self.distances}) takes "
+                             f"{'target_distance, goal_distance, ' if self.distances else ''}actions after "
+                             f"action_mask; got {len(rest)} tensors")
+        target_distance, goal_distance = dist if dist else (None, None)
+        z = self.encoders(self.channels(global_map, cells, goals, action_mask, actions, target_distance))
         if self.use_action_features:
-            f = action_features(actions, cells, self.map_size)
+            f = action_features(actions, cells, self.map_size, target_distance, goal_distance)
             z = torch.cat([z, f.unsqueeze(-2).expand(*z.shape[:-1], f.shape[-1])], -1)
         return self.heads(z)
 
@@ -111,5 +144,6 @@ def make_critic(
     map_size=(222, 222), encoder="transformer", action_key=(AGENTS, "action"), **kwargs
 ) -> TensorDictModule:
     """TensorDictModule writing ("agents", "state_action_value") (..., n, 1)."""
-    in_keys = CRITIC_IN_KEYS[:-1] + [action_key]
-    return TensorDictModule(TBDECritic(map_size, encoder, **kwargs), in_keys=in_keys, out_keys=[VALUE_KEY])
+    net = TBDECritic(map_size, encoder, **kwargs)
+    in_keys = critic_in_keys(net.distances, action_key)
+    return TensorDictModule(net, in_keys=in_keys, out_keys=[VALUE_KEY])

@@ -13,6 +13,7 @@ MODEL_KEYS = {
     "encoder",
     "memory",
     "share_params",
+    "distances",
     "d_model",
     "n_layers",
     "n_heads",
@@ -64,6 +65,7 @@ def build_actor_critic(cfg: Mapping, map_shape: tuple[int, int], n_agents: int):
     head = dict(cfg.get("head") or {})
     head_kwargs = {k: tuple(v) if isinstance(v, (list, tuple)) else v for k, v in head.items()}
     shared = bool(cfg.get("share_params", False))
+    distances = bool(cfg.get("distances", False))
     actor = make_policy(
         map_size=tuple(map_shape),
         encoder=cfg["encoder"],
@@ -73,6 +75,7 @@ def build_actor_critic(cfg: Mapping, map_shape: tuple[int, int], n_agents: int):
         n_agents=n_agents,
         share_params=shared,
         head_kwargs=head_kwargs,
+        distances=distances,
         **enc,
     )
     critic_cfg = dict(cfg.get("critic") or {})
@@ -84,6 +87,7 @@ def build_actor_critic(cfg: Mapping, map_shape: tuple[int, int], n_agents: int):
         mlp_hidden=tuple(critic_cfg.get("mlp_hidden", cfg["mlp_hidden"])),
         head_hidden=tuple(critic_cfg.get("head_hidden", (256,))),
         action_features=bool(critic_cfg.get("action_features", True)),
+        distances=distances,
         **enc,
     )
     return actor, critic

@@ -43,6 +43,8 @@ OBS_KEYS = [
     (AGENTS, "observation", "teammate_goal"),
     (AGENTS, "action_mask"),
 ]
+#: The planner's path lengths, for models built with ``distances=True`` (ExplorationEnv(distances=True)).
+DISTANCE_KEY = (AGENTS, "observation", "target_distance")
 EMBED_KEY = (AGENTS, "embedding")
 MEMORY_KEY = (AGENTS, "memory")
 LOGITS_KEY = (AGENTS, "logits")
@@ -61,29 +63,34 @@ def make_mlp(in_dim: int, hidden: tuple[int, ...], activate_last: bool = True) -
     return nn.Sequential(*layers)
 
 
+def obs_keys(distances: bool = False) -> list:
+    """The actor's observation keys, in ``PolicyChannels.forward``'s order."""
+    return OBS_KEYS + [DISTANCE_KEY] if distances else list(OBS_KEYS)
+
+
 class PolicyTrunk(nn.Module):
-    """Observation -> 7 channels -> encoder -> MLP: (..., n, mlp_hidden[-1]).
+    """Observation -> 7 channels (8 with ``distances``) -> encoder -> MLP: (..., n, mlp_hidden[-1]).
 
     The channels have no parameters; encoder + MLP are one copy per agent (``AgentStack``), or
     one shared copy when ``shared``.
     """
 
     def __init__(self, map_size=(222, 222), encoder="transformer", mlp_hidden=(512, 512),
-                 n_agents: int | None = None, shared: bool = False, **encoder_kwargs):
+                 n_agents: int | None = None, shared: bool = False, distances: bool = False,
+                 **encoder_kwargs):
         super().__init__()
-        self.channels = PolicyChannels()
+        self.channels = PolicyChannels(distances)
 
         def tower():
-            enc = make_encoder(encoder, PolicyChannels.n_layers, map_size, **encoder_kwargs)
+            enc = make_encoder(encoder, self.channels.n_layers, map_size, **encoder_kwargs)
             return nn.Sequential(enc, make_mlp(enc.out_dim, tuple(mlp_hidden)))
 
         self.towers = AgentStack(tower, n_agents, shared, feature_dims=3)
         enc_dim = self.towers[0][0].out_dim
         self.out_dim = mlp_hidden[-1] if mlp_hidden else enc_dim
 
-    def forward(self, local_map, cell, teammate_cell, teammate_goal, action_mask):
-        x = self.channels(local_map, cell, teammate_cell, teammate_goal, action_mask)
-        return self.towers(x)
+    def forward(self, *obs):
+        return self.towers(self.channels(*obs))
 
 
 class MapHead(nn.Module):
@@ -91,6 +98,11 @@ class MapHead(nn.Module):
 
     Default: ConvTranspose2d(5, 32, 4, 2) -> 130^2, ConvTranspose2d(32, 16, 4, 2) -> 262^2,
     Conv2d(16, 1, 3, 1) -> 260^2, bilinear -> (H, W); ReLU between layers, none on the logits.
+
+    ``skip_channels > 0`` (not in the paper; a U-Net-style skip): the deconvolved features are
+    resized to (H, W) first and the last convolution (same padding) sees them next to the policy's
+    input layers ``forward(x, layers)`` (..., skip_channels, H, W), so a cell's logit can depend
+    on what lies at that cell (e.g. its path length) without a map-sized linear decoder.
     """
 
     def __init__(
@@ -102,25 +114,47 @@ class MapHead(nn.Module):
         deconv_kernel: int = 4,
         deconv_stride: int = 2,
         conv_kernel: int = 3,
+        skip_channels: int = 0,
     ):
         super().__init__()
         self.map_size = tuple(map_size)
         self.seed_shape = tuple(seed_shape)
+        self.skip_channels = int(skip_channels)
         c = seed_shape[0]
         self.linear = nn.Linear(in_dim, c * seed_shape[1] * seed_shape[2])
         layers: list[nn.Module] = [nn.ReLU()]
         for co in deconv_channels:
             layers += [nn.ConvTranspose2d(c, co, deconv_kernel, deconv_stride), nn.ReLU()]
             c = co
-        layers.append(nn.Conv2d(c, 1, conv_kernel, 1))
-        self.net = nn.Sequential(*layers)
+        if self.skip_channels:
+            self.net = nn.Sequential(*layers)
+            self.out = nn.Conv2d(c + self.skip_channels, 1, conv_kernel, 1, padding=conv_kernel // 2)
+        else:
+            layers.append(nn.Conv2d(c, 1, conv_kernel, 1))
+            self.net = nn.Sequential(*layers)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, layers: torch.Tensor | None = None) -> torch.Tensor:
         lead = x.shape[:-1]
         y = self.linear(x.reshape(-1, x.shape[-1])).reshape(-1, *self.seed_shape)
         y = self.net(y)
         y = F.interpolate(y, size=self.map_size, mode="bilinear", align_corners=False)
+        if self.skip_channels:
+            if layers is None:
+                raise ValueError("this MapHead has a skip connection: pass the input layers")
+            y = self.out(torch.cat([y, layers.reshape(-1, *layers.shape[-3:])], dim=-3))
         return y.reshape(*lead, self.map_size[0] * self.map_size[1])
+
+
+class SkipHead(nn.Module):
+    """``AgentStack`` of skip ``MapHead``s fed with the policy's input layers, rebuilt from the
+    observation (the channels have no parameters; storing them would cost 8 x H x W floats)."""
+
+    def __init__(self, channels: PolicyChannels, heads: AgentStack):
+        super().__init__()
+        self.channels, self.heads = channels, heads
+
+    def forward(self, x, *obs):
+        return self.heads(x, self.channels(*obs))
 
 
 def _select(td: TensorDictBase, dim: int, i: int) -> TensorDictBase:
@@ -235,6 +269,7 @@ class TBDEPolicyNet(nn.Module):
         n_agents: int | None = None,
         share_params: bool = False,
         head_kwargs: dict | None = None,
+        distances: bool = False,
         **encoder_kwargs,
     ):
         super().__init__()
@@ -244,33 +279,41 @@ class TBDEPolicyNet(nn.Module):
             raise ValueError("n_agents (>= 1) is needed for one policy per robot; or set share_params=True")
         self.map_size = tuple(map_size)
         self.n_agents, self.share_params = n_agents, bool(share_params)
+        self.distances = bool(distances)
+        self.obs_keys = obs_keys(self.distances)
         self.trunk = PolicyTrunk(self.map_size, encoder, tuple(mlp_hidden), n_agents, share_params,
-                                 **encoder_kwargs)
+                                 self.distances, **encoder_kwargs)
         feat = self.trunk.out_dim
         self.lstm = None
         if memory == "lstm":
             self.lstm = AgentLSTM(feat, lstm_hidden or feat, n_agents=n_agents, shared=share_params)
             feat = lstm_hidden or feat
         head_kwargs = dict(head_kwargs or {})
-        self.head = AgentStack(lambda: MapHead(feat, self.map_size, **head_kwargs), n_agents, share_params,
-                               feature_dims=1)
+        self.skip = bool(head_kwargs.pop("skip", False))
+        skip = self.trunk.channels.n_layers if self.skip else 0
+        heads = AgentStack(lambda: MapHead(feat, self.map_size, skip_channels=skip, **head_kwargs), n_agents,
+                           share_params, feature_dims=1)
+        self.head = SkipHead(PolicyChannels(self.distances), heads) if self.skip else heads
 
     def td_module(self) -> TensorDictSequential:
         """TensorDictSequential writing ("agents", "logits") (and the LSTM keys)."""
-        trunk = TensorDictModule(self.trunk, in_keys=OBS_KEYS, out_keys=[EMBED_KEY])
+        trunk = TensorDictModule(self.trunk, in_keys=self.obs_keys, out_keys=[EMBED_KEY])
         mods: list[TensorDictModuleBase] = [trunk]
         key = EMBED_KEY
         if self.lstm is not None:
             mods.append(self.lstm)
             key = MEMORY_KEY
-        mods.append(TensorDictModule(self.head, in_keys=[key], out_keys=[LOGITS_KEY]))
+        head_in = [key] + (self.obs_keys if self.skip else [])
+        mods.append(TensorDictModule(self.head, in_keys=head_in, out_keys=[LOGITS_KEY]))
         return TensorDictSequential(*mods)
 
-    def forward(self, local_map, cell, teammate_cell, teammate_goal, action_mask):
-        """Feed-forward logits (memory="none" only; the LSTM runs through ``td_module``)."""
+    def forward(self, *obs):
+        """Feed-forward logits from the observation tensors in ``obs_keys`` order (memory="none"
+        only; the LSTM runs through ``td_module``)."""
         if self.lstm is not None:
             raise RuntimeError("the LSTM policy runs on TensorDicts: use td_module() / make_policy()")
-        return self.head(self.trunk(local_map, cell, teammate_cell, teammate_goal, action_mask))
+        z = self.trunk(*obs)
+        return self.head(z, *obs) if self.skip else self.head(z)
 
 
 def make_policy(map_size=(222, 222), encoder="transformer", memory="lstm", return_log_prob=False,
