@@ -95,8 +95,8 @@ class PolicyChannels(nn.Module):
 
 def _required(target_distance):
     if target_distance is None:
-        raise ValueError("these channels were built with distances=True: pass target_distance "
-                         "(the env's ('agents', 'observation', 'target_distance'), ExplorationEnv(distances=True))")
+        raise ValueError("these channels were built with distances=True: pass target_distance (the env's "
+                         "('agents', 'observation', 'target_distance'), ExplorationEnv(distances=True))")
     return target_distance
 
 
