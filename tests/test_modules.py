@@ -206,13 +206,13 @@ def test_distance_layers_and_action_features():
     goal_dist = torch.tensor([[0.0], [6.5]])
     f = action_features(torch.tensor([7, -1]), cell, (h, w), dist, goal_dist).reshape(n, 6)
     # robot 0 travels to its chosen target (4 cells), robot 1 keeps its goal (6.5 cells still to go)
-    assert f[:, 5].tolist() == pytest.approx([4.0 / 5, 6.5 / 5])
+    assert f[:, 5].tolist() == pytest.approx([4.0 / 10, 6.5 / 10])  # in TRAVEL_UNIT_CELLS
     relaxed = torch.nn.functional.one_hot(torch.tensor([7, 0]), h * w).float() * torch.tensor([[1.0], [0.0]])
     relaxed.requires_grad_(True)
     g = action_features(relaxed, cell, (h, w), dist, goal_dist).reshape(n, 6)
     assert torch.allclose(g.detach(), f)  # cell index and one-hot agree
     g[0, 5].backward()  # d(chosen path length)/d(action) = every target's path length
-    assert torch.allclose(relaxed.grad[0], dist[0] / 5)
+    assert torch.allclose(relaxed.grad[0], dist[0] / 10)
 
 
 def test_skip_head_logit_follows_the_cell_it_is_at():
@@ -226,15 +226,16 @@ def test_skip_head_logit_follows_the_cell_it_is_at():
     dist[0, 0, 5] = 10.0
     td["agents", "observation", "target_distance"] = dist
     net = actor.net
+    out = net.head.heads[0].out
+    assert (out.weight[:, -8:] == 0).all()  # the input layers' weights start at zero
     with torch.no_grad():
-        net.head.heads[0].out.weight[:, :-1] = 0.0  # isolate the path-length input (last layer)
-        net.head.heads[0].out.weight[:, -1] = 0.0
-        net.head.heads[0].out.weight[0, -1, 1, 1] = -1.0  # centre tap: logit = -distance / 24
+        out.weight[:, :-1] = 0.0  # isolate the path-length input (last layer)
+        out.weight[0, -1, 1, 1] = -1.0  # centre tap: logit = -distance in cells
         a = actor(td.clone())["agents", "logits"]
         td["agents", "observation", "target_distance"][0, 0, 5] = 2.0
         b = actor(td.clone())["agents", "logits"]
         assert torch.equal(net(*[td[k] for k in net.obs_keys]), b)
     diff = (a - b)[0, 0].reshape(24, 24).abs() > 1e-6
     assert diff.nonzero().tolist() == [[0, 5]]
-    assert (a - b)[0, 0, 5].item() == pytest.approx(-8.0 / 24)
+    assert (a - b)[0, 0, 5].item() == pytest.approx(-8.0)
     assert torch.equal(a[0, 1], b[0, 1])  # robot 1's own head is untouched

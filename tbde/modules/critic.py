@@ -7,7 +7,7 @@ from tensordict.nn import TensorDictModule
 from torch import nn
 
 from tbde.modules.agents import AgentStack
-from tbde.modules.channels import CriticChannels, distance_layer
+from tbde.modules.channels import CriticChannels
 from tbde.modules.mfe import make_encoder
 from tbde.modules.policy import AGENTS, DISTANCE_KEY, make_mlp
 
@@ -21,6 +21,10 @@ CRITIC_IN_KEYS = [
 VALUE_KEY = (AGENTS, "state_action_value")
 #: With ``distances=True``: each robot's path still to travel to its goal (the env's key).
 GOAL_DISTANCE_KEY = ("state", "goal_distance")
+#: The travel feature's unit, in cells (1 m at 0.1 m per cell). Q changes by ~0.2 per cell
+#: travelled with the default reward scale, so a weight of ~ -2 per unit: within Adam's reach
+#: in a few hundred updates, unlike the ~ -10 that lengths over the map side would need.
+TRAVEL_UNIT_CELLS = 10.0
 
 
 def critic_in_keys(distances: bool = False, action_key=(AGENTS, "action")) -> list:
@@ -41,8 +45,8 @@ def action_features(actions: torch.Tensor, cells: torch.Tensor, map_size, target
     or an all-zero float row) contributes zeros.
 
     With ``target_distance`` (..., n, H*W) and ``goal_distance`` (..., n, 1) (path lengths in
-    cells, ``ExplorationEnv(distances=True)``): also the path robot j will travel, scaled as
-    ``distance_layer``: to its chosen cell if it acted (the expected length under a float action,
+    cells, ``ExplorationEnv(distances=True)``): also the path robot j will travel, in
+    ``TRAVEL_UNIT_CELLS``: to its chosen cell if it acted (the expected length under a float action,
     so the gradient favours every shorter target at once), else to the goal it keeps.
     """
     h, w = map_size
@@ -67,7 +71,7 @@ def action_features(actions: torch.Tensor, cells: torch.Tensor, map_size, target
         else:
             chosen = d.gather(-1, actions.long().clamp(min=0).unsqueeze(-1)).squeeze(-1) * acted
         travel = chosen + (1.0 - acted) * goal_distance.to(pos.dtype).squeeze(-1)
-        feats.append(distance_layer(travel, h, w).unsqueeze(-1))
+        feats.append((travel / TRAVEL_UNIT_CELLS).unsqueeze(-1))
     return torch.cat(feats, -1).flatten(-2)
 
 

@@ -102,7 +102,8 @@ class MapHead(nn.Module):
     ``skip_channels > 0`` (not in the paper; a U-Net-style skip): the deconvolved features are
     resized to (H, W) first and the last convolution (same padding) sees them next to the policy's
     input layers ``forward(x, layers)`` (..., skip_channels, H, W), so a cell's logit can depend
-    on what lies at that cell (e.g. its path length) without a map-sized linear decoder.
+    on what lies at that cell (e.g. its path length) without a map-sized linear decoder. The
+    weights on the input layers start at zero (the untrained head is the deconvolution's alone).
     """
 
     def __init__(
@@ -129,6 +130,8 @@ class MapHead(nn.Module):
         if self.skip_channels:
             self.net = nn.Sequential(*layers)
             self.out = nn.Conv2d(c + self.skip_channels, 1, conv_kernel, 1, padding=conv_kernel // 2)
+            with torch.no_grad():
+                self.out.weight[:, c:] = 0.0
         else:
             layers.append(nn.Conv2d(c, 1, conv_kernel, 1))
             self.net = nn.Sequential(*layers)
@@ -147,14 +150,23 @@ class MapHead(nn.Module):
 
 class SkipHead(nn.Module):
     """``AgentStack`` of skip ``MapHead``s fed with the policy's input layers, rebuilt from the
-    observation (the channels have no parameters; storing them would cost 8 x H x W floats)."""
+    observation (the channels have no parameters; storing them would cost 8 x H x W floats).
+
+    The path-length layer reaches the skip in cells, not scaled by the map side as for the
+    encoder: Adam moves a weight by about the learning rate per update, so a weight of 0.1 (a few
+    hundred updates) must already separate targets 10 cells apart by one unit of logit.
+    """
 
     def __init__(self, channels: PolicyChannels, heads: AgentStack):
         super().__init__()
         self.channels, self.heads = channels, heads
 
     def forward(self, x, *obs):
-        return self.heads(x, self.channels(*obs))
+        layers = self.channels(*obs)
+        if self.channels.distances:
+            raw = obs[-1].to(layers.dtype).reshape(layers[..., -1, :, :].shape)
+            layers = torch.cat([layers[..., :-1, :, :], raw.unsqueeze(-3)], dim=-3)
+        return self.heads(x, layers)
 
 
 def _select(td: TensorDictBase, dim: int, i: int) -> TensorDictBase:
