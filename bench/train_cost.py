@@ -84,7 +84,7 @@ def main() -> None:
 
     maps = [random_map(s, size=size) for s in range(3)]
     env = TransformedEnv(
-        ExplorationEnv(maps, world_cfg, seed=0),
+        ExplorationEnv(maps, world_cfg, seed=0, distances=actor.net.distances),
         Compose(InitTracker(), *([primer(actor, n)] if actor.net.lstm is not None else [])),
     )
     with torch.no_grad():

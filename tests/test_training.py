@@ -238,9 +238,13 @@ def test_targets_td0_and_td_lambda():
 
 
 # ------------------------------------------------------------------ training runs
-def test_tiny_run_end_to_end(tmp_path):
+SMALL_EXTENSIONS = ["model.distances=true", "model.head.skip=true", "algo.discount=time"]
+
+
+@pytest.mark.parametrize("extensions", [[], SMALL_EXTENSIONS])
+def test_tiny_run_end_to_end(tmp_path, extensions):
     out = tmp_path / "run"
-    summary = train(tiny_cfg(out), out)
+    summary = train(tiny_cfg(out, *extensions), out)
     assert summary["episodes"] == 4 and summary["updates"] > 0
     rows = (out / "train.csv").read_text().splitlines()
     assert len(rows) == 5
@@ -318,6 +322,19 @@ def test_wandb_offline_writes_locally(tmp_path, monkeypatch):
     )
     runs = list((out / "wandb").glob("offline-run-*"))
     assert runs and any(p.suffix == ".wandb" for p in runs[0].iterdir())
+
+
+def test_small_preset_builds_with_its_extensions():
+    from omegaconf import OmegaConf
+
+    with initialize_config_dir(config_dir=CONFIGS, version_base="1.3"):
+        cfg = compose("train", overrides=["experiment=small"])
+    model = OmegaConf.to_container(cfg.model, resolve=True)
+    actor, critic = build_actor_critic(model, (int(cfg.map_size),) * 2, int(cfg.env.n_robots))
+    assert actor.net.distances and actor.net.skip
+    assert ("agents", "observation", "target_distance") in critic.in_keys
+    assert ("state", "goal_distance") in critic.in_keys
+    assert cfg.algo.discount == "time"
 
 
 def test_bad_training_config_is_named():

@@ -2,8 +2,15 @@
 # The small preset: trains on a 2-core CPU in <= 15 minutes (tbde-train experiment=small).
 # 6.4 m x 6.4 m maps (64 x 64 at 0.1 m, section 5.1's generator), a 3 m LiDAR, 2 robots, 5 m comm;
 # a 2-layer 64-wide Transformer MFE over 8 x 8 patches (tokens concatenated, so where things are
-# survives), a 64-unit LSTM; MADDPG with Table 1's batch and buffer, and a lower learning rate
-# (3e-4 instead of 1e-3) and slower targets (tau 0.005): at 1e-3 the greedy policy oscillated.
+# survives), a 64-unit LSTM; MADDPG with Table 1's batch and buffer.
+# Changed from the paper's setting, each because 15 CPU minutes give only ~1 000 Adam updates
+# (measured on 30 fresh maps, README "What training achieves here"):
+# - model.distances + model.head.skip: the planner's path lengths as an input layer, a skip into
+#   the head's last conv, and the travelled path in the critic's action features (without them:
+#   random frontier's level);
+# - algo.discount=time: gamma per simulated second, so a long step costs what it lasts;
+# - 8 updates per 64-step batch; lr 3e-4 and tau 0.005 (at 1e-3 the greedy policy oscillated);
+# - 30 evaluation maps (10 picked "best" checkpoints by noise).
 map_size: 64
 env:
   sensor_range_m: 3.0
@@ -13,11 +20,13 @@ model:
   n_heads: 4
   grid: 8
   pool: flatten
+  distances: true
   mlp_hidden: [128]
   lstm_hidden: 64
   head:
     seed_shape: [4, 16, 16]
     deconv_channels: [8]
+    skip: true
   critic:
     mlp_hidden: [128]
     head_hidden: [64]
@@ -25,11 +34,13 @@ algo:
   lr_actor: 3.0e-4
   lr_critic: 3.0e-4
   tau: 0.005
+  discount: time
+  updates_per_batch: 8
 episodes: 2000
 max_minutes: 14
 eval:
   every_episodes: 50
-  n_maps: 10
+  n_maps: 30
 checkpoint:
   every_episodes: 200
   replay_buffer: true
