@@ -215,12 +215,14 @@ def test_distance_layers_and_action_features():
     assert torch.allclose(relaxed.grad[0], dist[0] / 10)
 
 
-def test_skip_head_logit_follows_the_cell_it_is_at():
+@pytest.mark.parametrize("scale", [1.0, 10.0])
+def test_skip_head_logit_follows_the_cell_it_is_at(scale):
     """With head.skip a cell's logit sees that cell's input layers: changing one target's path
     length changes logits only within the last conv's 3 x 3 window around it."""
     torch.manual_seed(0)
+    head = {**SMALL["head_kwargs"], "skip": True, "skip_distance_scale": scale}
     actor = make_policy(map_size=(24, 24), memory="none", n_agents=2, distances=True,
-                        **{**SMALL, "head_kwargs": {**SMALL["head_kwargs"], "skip": True}})
+                        **{**SMALL, "head_kwargs": head})
     td = make_obs(batch=(1,))
     dist = torch.zeros(1, 2, 24 * 24)
     dist[0, 0, 5] = 10.0
@@ -230,12 +232,12 @@ def test_skip_head_logit_follows_the_cell_it_is_at():
     assert (out.weight[:, -8:] == 0).all()  # the input layers' weights start at zero
     with torch.no_grad():
         out.weight[:, :-1] = 0.0  # isolate the path-length input (last layer)
-        out.weight[0, -1, 1, 1] = -1.0  # centre tap: logit = -distance in cells
+        out.weight[0, -1, 1, 1] = -1.0  # centre tap: logit = -scale x distance in cells
         a = actor(td.clone())["agents", "logits"]
         td["agents", "observation", "target_distance"][0, 0, 5] = 2.0
         b = actor(td.clone())["agents", "logits"]
         assert torch.equal(net(*[td[k] for k in net.obs_keys]), b)
     diff = (a - b)[0, 0].reshape(24, 24).abs() > 1e-6
     assert diff.nonzero().tolist() == [[0, 5]]
-    assert (a - b)[0, 0, 5].item() == pytest.approx(-8.0)
+    assert (a - b)[0, 0, 5].item() == pytest.approx(-8.0 * scale)
     assert torch.equal(a[0, 1], b[0, 1])  # robot 1's own head is untouched

@@ -342,6 +342,8 @@ def test_bad_training_config_is_named():
         Trainer(tiny_cfg("unused", "algo.slice_len=3"), pathlib.Path("unused"))
     with pytest.raises(ValueError, match="model.encoder"):
         Trainer(tiny_cfg("unused", "model.encoder=mlp"), pathlib.Path("unused"))
+    with pytest.raises(ValueError, match="model.head.skip_distance_scale"):
+        Trainer(tiny_cfg("unused", "model.head.skip_distance_scale=0"), pathlib.Path("unused"))
     with pytest.raises(Exception, match="nonexistent"):
         tiny_cfg("unused", "algo.nonexistent=1")
 

@@ -16,6 +16,7 @@ head:
   seed_shape: [5, 64, 64]
   deconv_channels: [32, 16]
   skip: false            # true (not in the paper): the last conv also sees the input layers at each cell
+  skip_distance_scale: 1.0  # the path-length layer reaches the skip as this x cells (model.distances)
 critic:
   mlp_hidden: [512, 512]
   head_hidden: [256]
