@@ -324,6 +324,18 @@ def test_wandb_offline_writes_locally(tmp_path, monkeypatch):
     assert runs and any(p.suffix == ".wandb" for p in runs[0].iterdir())
 
 
+def test_same_seed_repeats_the_run(tmp_path):
+    """Episodes, losses and Q values repeat exactly (only the wall-clock column differs)."""
+    tables = []
+    for name in ("a", "b"):
+        out = tmp_path / name
+        train(tiny_cfg(out, *SMALL_EXTENSIONS), out)
+        rows = [r.split(",") for r in (out / "train.csv").read_text().splitlines()]
+        wall = rows[0].index("wall_s")
+        tables.append([r[:wall] + r[wall + 1 :] for r in rows])
+    assert tables[0] == tables[1] and len(tables[0]) == 5
+
+
 def test_small_preset_builds_with_its_extensions():
     from omegaconf import OmegaConf
 
