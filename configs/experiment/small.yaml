@@ -3,7 +3,7 @@
 # 6.4 m x 6.4 m maps (64 x 64 at 0.1 m, section 5.1's generator), a 3 m LiDAR, 2 robots, 5 m comm;
 # a 2-layer 64-wide Transformer MFE over 8 x 8 patches (tokens concatenated, so where things are
 # survives), a 64-unit LSTM; MADDPG with Table 1's batch and buffer.
-# Changed from the paper's setting, each because 15 CPU minutes give only ~1 000 Adam updates
+# Changed from the paper's setting, each because 15 CPU minutes give only ~700 Adam updates
 # (measured on 30 fresh maps, README "What training achieves here"):
 # - model.distances + model.head.skip: the planner's path lengths as an input layer, a skip into
 #   the head's last conv, and the travelled path in the critic's action features (without them:

@@ -32,9 +32,10 @@ CRITIC_LAYERS = (
 )
 
 
-def distance_layer(target_distance: torch.Tensor, h: int, w: int) -> torch.Tensor:
-    """The planner's path lengths (cells) to the targets, scaled by the map's longer side."""
-    return target_distance.to(torch.float32) / max(h, w)
+def distance_layer(target_distance: torch.Tensor, h: int, w: int, scale: float | None = None) -> torch.Tensor:
+    """The planner's path lengths (cells) to the targets, times ``scale`` (None: over the longer side)."""
+    d = target_distance.to(torch.float32)
+    return d / max(h, w) if scale is None else d * scale
 
 
 def _one_hot_cells(cells: torch.Tensor, valid: torch.Tensor, h: int, w: int) -> torch.Tensor:
@@ -70,12 +71,14 @@ class PolicyChannels(nn.Module):
     ``action_mask`` bool (..., n, H*W).
 
     ``distances=True`` (not in the paper) adds an 8th layer from ``target_distance`` (..., n, H*W):
-    the planner's path length to each target cell (``distance_layer``), 0 elsewhere.
+    the planner's path length to each target cell (``distance_layer`` with ``distance_scale``),
+    0 elsewhere.
     """
 
-    def __init__(self, distances: bool = False):
+    def __init__(self, distances: bool = False, distance_scale: float | None = None):
         super().__init__()
         self.distances = bool(distances)
+        self.distance_scale = distance_scale
         self.n_layers = len(POLICY_LAYERS) + int(self.distances)
 
     def forward(self, local_map, cell, teammate_cell, teammate_goal, action_mask, target_distance=None):
@@ -88,7 +91,7 @@ class PolicyChannels(nn.Module):
         goals = _one_hot_cells(teammate_goal, _valid(teammate_goal, h, w) & others, h, w)
         flat = [own, action_mask.to(torch.float32), mates, goals]
         if self.distances:
-            flat.append(distance_layer(_required(target_distance), h, w))
+            flat.append(distance_layer(_required(target_distance), h, w, self.distance_scale))
         layers = _map_layers(local_map) + [x.reshape(*lead, h, w) for x in flat]
         return torch.stack(layers, dim=-3)
 

@@ -50,7 +50,8 @@ def action_features(actions: torch.Tensor, cells: torch.Tensor, map_size, target
     so the gradient favours every shorter target at once), else to the goal it keeps.
     """
     h, w = map_size
-    if actions.is_floating_point() and actions.shape[-1] == h * w:
+    relaxed = actions.is_floating_point() and actions.shape[-1] == h * w
+    if relaxed:
         rows = torch.arange(h, device=actions.device, dtype=actions.dtype).repeat_interleave(w) / h
         cols = torch.arange(w, device=actions.device, dtype=actions.dtype).repeat(h) / w
         acted = actions.sum(-1)
@@ -66,7 +67,7 @@ def action_features(actions: torch.Tensor, cells: torch.Tensor, map_size, target
     feats = [pos, offset, acted.unsqueeze(-1)]
     if target_distance is not None:
         d = target_distance.to(pos.dtype)
-        if actions.is_floating_point() and actions.shape[-1] == h * w:
+        if relaxed:
             chosen = (actions * d).sum(-1)
         else:
             chosen = d.gather(-1, actions.long().clamp(min=0).unsqueeze(-1)).squeeze(-1) * acted

@@ -152,23 +152,18 @@ class SkipHead(nn.Module):
     """``AgentStack`` of skip ``MapHead``s fed with the policy's input layers, rebuilt from the
     observation (the channels have no parameters; storing them would cost 8 x H x W floats).
 
-    The path-length layer reaches the skip as ``distance_scale`` x the length in cells, not
-    scaled by the map side as for the encoder: Adam moves a weight by about the learning rate per
-    update, so after a few hundred updates (|w| ~ 0.05) targets 10 cells apart must already differ
-    by a unit of logit or more.
+    Its ``PolicyChannels`` give the path-length layer as ``distance_scale`` x the length in cells,
+    not scaled by the map side as for the encoder: Adam moves a weight by about the learning rate
+    per update, so after a few hundred updates (|w| ~ 0.05) targets 10 cells apart must already
+    differ by a unit of logit or more.
     """
 
-    def __init__(self, channels: PolicyChannels, heads: AgentStack, distance_scale: float = 1.0):
+    def __init__(self, channels: PolicyChannels, heads: AgentStack):
         super().__init__()
         self.channels, self.heads = channels, heads
-        self.distance_scale = float(distance_scale)
 
     def forward(self, x, *obs):
-        layers = self.channels(*obs)
-        if self.channels.distances:
-            raw = self.distance_scale * obs[-1].to(layers.dtype).reshape(layers[..., -1, :, :].shape)
-            layers = torch.cat([layers[..., :-1, :, :], raw.unsqueeze(-3)], dim=-3)
-        return self.heads(x, layers)
+        return self.heads(x, self.channels(*obs))
 
 
 def _select(td: TensorDictBase, dim: int, i: int) -> TensorDictBase:
@@ -310,7 +305,7 @@ class TBDEPolicyNet(nn.Module):
         skip = self.trunk.channels.n_layers if self.skip else 0
         heads = AgentStack(lambda: MapHead(feat, self.map_size, skip_channels=skip, **head_kwargs), n_agents,
                            share_params, feature_dims=1)
-        self.head = SkipHead(PolicyChannels(self.distances), heads, distance_scale) if self.skip else heads
+        self.head = SkipHead(PolicyChannels(self.distances, distance_scale), heads) if self.skip else heads
 
     def td_module(self) -> TensorDictSequential:
         """TensorDictSequential writing ("agents", "logits") (and the LSTM keys)."""
