@@ -20,6 +20,7 @@ map_seed: 1000000     # evaluation maps: seeds kept apart from training (0..9999
 map_size: 222
 start_seed: 0         # base of the paired start seeds
 method_params: {}     # per method: {next_best_view: {lambda_: 0.5}}
+baselines: [nearest_frontier]  # table.md / ratios.csv report paired ratios against these swept methods
 checkpoint: null      # a tbde-train checkpoint for methods=[tbde_net] (its team size and map size must match)
 workers: 2            # processes
 out: null             # null: Hydra's run folder; an existing folder resumes its sweep

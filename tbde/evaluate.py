@@ -1,8 +1,10 @@
 """`tbde-eval`: sweep methods x team sizes x comm ranges x maps x runs; write the paper's table and figures.
 
 Outputs in the run folder: results.csv (one row per episode), curves.csv (explored fraction
-over time), table.md (Table 2 layout, with the paper's figures and paired ratios to nearest
-frontier), fig7.png and fig8.png. Running again with the same out= resumes an interrupted sweep.
+over time), table.md (Table 2 layout, with the paper's figures and paired ratios to each of
+``baselines``), ratios.csv (every method against every baseline: the mean of per-episode ratios
+and the ratio of mean values with a bootstrap interval), fig7.png and fig8.png. Running again
+with the same out= resumes an interrupted sweep.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from tbde.envs.config import WorldConfig
 from tbde.evaluation import Sweep, SweepError, folder_maps, random_maps, run_sweep, write_report
+from tbde.evaluation.report import check_baselines
 from tbde.evaluation.sweep import CURVE_COLUMNS, read_rows
 
 CONFIG_DIR = str(pathlib.Path(__file__).resolve().parents[1] / "configs")
@@ -58,11 +61,12 @@ def main(cfg: DictConfig) -> None:
     out = pathlib.Path(cfg.out) if cfg.out else pathlib.Path(HydraConfig.get().runtime.output_dir)
     try:
         sweep = build_sweep(cfg)
+        baselines = check_baselines(cfg.baselines, sweep.methods)
         rows = run_sweep(sweep, out, workers=int(cfg.workers), progress=bool(cfg.progress))
     except (SweepError, ValueError) as err:
         print(f"tbde-eval: {err}", file=sys.stderr)
         sys.exit(2)
-    files = write_report(rows, read_rows(out / "curves.csv", CURVE_COLUMNS), out)
+    files = write_report(rows, read_rows(out / "curves.csv", CURVE_COLUMNS), out, baselines)
     print(f"{len(rows)} episodes in {out}: " + ", ".join(str(f) for f in [out / "results.csv", *files]))
 
 

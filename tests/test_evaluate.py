@@ -14,7 +14,7 @@ import pytest
 import tbde.evaluation.sweep as sweep_mod
 from tbde.envs import ExplorationWorld, WorldConfig
 from tbde.evaluation import Sweep, SweepError, folder_maps, random_maps, run_sweep, write_report
-from tbde.evaluation.report import table_markdown
+from tbde.evaluation.report import ratio_rows, table_markdown
 from tbde.evaluation.sweep import CURVE_COLUMNS, RESULT_COLUMNS, read_rows, start_seed
 
 SMALL = WorldConfig(sensor_range_m=4.0, min_frontier_size=5)
@@ -140,7 +140,8 @@ def test_table_has_the_paper_layout_and_figures(tmp_path):
     assert "| 2 | nearest_frontier | 4 | 100% |" in text
     assert "| 34.6 | 88.4 |" in text  # the paper's nearest frontier row for 2 robots beside ours
     assert "| 3 | random_frontier | 4 |" in text
-    for f in files[1:]:
+    assert [f.name for f in files] == ["table.md", "ratios.csv", "fig7.png", "fig8.png"]
+    for f in files[2:]:
         img = cv2.imread(str(f))
         assert img is not None and img.shape[0] > 200 and img.shape[1] > 400
 
@@ -162,6 +163,15 @@ def test_paired_ratio_is_computed_per_episode():
     text = table_markdown(rows)
     # Ratios 2.0 and 1.0: mean 1.5 (a ratio of means would give 1.333).
     assert "| 2 | x | 2 | 100% | 20.0 ± 0.0 | 40.0 ± 0.0 | – | – | 1.500 ± 0.980 | 1.500 ± 0.980 |" in text
+    # ratios.csv has both statistics; against itself a method is exactly 1.
+    by = {(r["method"], r["baseline"], r["key"]): r for r in ratio_rows(rows, ("nearest_frontier", "x"))}
+    x_nf = by[("x", "nearest_frontier", "time_s")]
+    assert x_nf["pairs"] == 2 and x_nf["mean_ratio"] == 1.5 and x_nf["ratio_of_means"] == 1.3333
+    assert x_nf["ratio_of_means_lo"] >= 1.0 and x_nf["ratio_of_means_hi"] <= 2.0
+    assert by[("x", "x", "time_s")]["ratio_of_means"] == 1.0
+    assert by[("nearest_frontier", "x", "time_s")]["ratio_of_means"] == 0.75
+    two = table_markdown(rows, ("nearest_frontier", "x"))
+    assert "| time / nearest_frontier | distance / nearest_frontier | time / x | distance / x |" in two
 
 
 def test_bad_input_fails_before_any_episode(tmp_path, monkeypatch):
@@ -222,9 +232,16 @@ def test_cli_small_run(tmp_path):
     ]
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
-    for name in ("results.csv", "curves.csv", "table.md", "fig7.png", "fig8.png"):
+    for name in ("results.csv", "curves.csv", "table.md", "ratios.csv", "fig7.png", "fig8.png"):
         assert (out / name).exists(), name
     bad = subprocess.run(
         [*cmd[:3], f"out={tmp_path / 'bad'}", "methods=[nope]"], capture_output=True, text=True, timeout=120
     )
     assert bad.returncode != 0 and "nope" in bad.stderr
+    unswept = subprocess.run(
+        [*cmd[:3], f"out={tmp_path / 'unswept'}", "methods=[nearest_frontier]",
+         "baselines=[random_frontier]"],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert unswept.returncode != 0 and "baselines ['random_frontier']" in unswept.stderr
+    assert not (tmp_path / "unswept" / "results.csv").exists()

@@ -241,3 +241,41 @@ def test_skip_head_logit_follows_the_cell_it_is_at(scale):
     assert diff.nonzero().tolist() == [[0, 5]]
     assert (a - b)[0, 0, 5].item() == pytest.approx(-8.0 * scale)
     assert torch.equal(a[0, 1], b[0, 1])  # robot 1's own head is untouched
+
+
+def test_linear_travel_term_starts_at_zero_and_carries_the_travel_slope():
+    """model.critic.linear_travel: Q_i + sum_j w_ij travel_j, weights zero at the start (the plain
+    critic's value), and with w set the actor's gradient on each target is w x its path length."""
+    torch.manual_seed(0)
+    kw = dict(d_model=16, n_layers=1, n_heads=2, mlp_hidden=(16,), head_hidden=(8,), n_agents=2,
+              distances=True)
+    plain = make_critic(map_size=(24, 24), **kw)
+    torch.manual_seed(0)
+    lin = make_critic(map_size=(24, 24), linear_travel=True, **kw)
+    td = make_obs(batch=(3,))
+    dist = torch.rand(3, 2, 24 * 24) * 30
+    td["agents", "observation", "target_distance"] = dist
+    td["state", "goal_distance"] = torch.rand(3, 2, 1) * 30
+    td["agents", "action"] = torch.tensor([[5, -1]] * 3)
+    q0 = plain(td.clone())["agents", "state_action_value"]
+    assert torch.equal(lin(td.clone())["agents", "state_action_value"], q0)  # zero-init: same critic
+    stack = lin.module.linear_travel
+    with torch.no_grad():
+        stack[0].weight.copy_(torch.tensor([[-1.0, -0.5]]))
+        stack[1].weight.copy_(torch.tensor([[0.0, -2.0]]))
+    q = lin(td.clone())["agents", "state_action_value"]
+    travel = torch.stack([dist[:, 0, 5], td["state", "goal_distance"][:, 1, 0]], -1) / 10  # TRAVEL_UNIT
+    expected = torch.stack([-travel[:, 0] - 0.5 * travel[:, 1], -2.0 * travel[:, 1]], -1).unsqueeze(-1)
+    assert torch.allclose(q - q0, expected, atol=1e-5)
+    with pytest.raises(ValueError, match="linear_travel needs distances"):
+        make_critic(map_size=(24, 24), linear_travel=True, **{**kw, "distances": False})
+
+
+def test_unknown_critic_keys_are_named():
+    from tbde.modules.factory import build_actor_critic
+
+    cfg = dict(name="x", encoder="transformer", memory="none", share_params=False, distances=False,
+               d_model=16, n_layers=1, n_heads=2, grid=3, pool="mean", mlp_hidden=[16], lstm_hidden=None,
+               head={"seed_shape": [2, 8, 8], "deconv_channels": [4]}, critic={"linear_travl": True})
+    with pytest.raises(ValueError, match=r"unknown model.critic keys \['linear_travl'\]"):
+        build_actor_critic(cfg, (24, 24), 2)

@@ -21,6 +21,8 @@ critic:
   mlp_hidden: [512, 512]
   head_hidden: [256]
   action_features: true  # also each robot's chosen cell and its offset, next to the map features
+  linear_travel: false   # true (not in the paper; needs distances): Q + a learned linear term in each
+                         # robot's travelled path, beside the MLP
 cnn:
   channels: [32, 64, 64, 64]
   pooled: 4

@@ -27,6 +27,10 @@ PAPER_TABLE2 = {
     (4, "dme_drl"): (24.4, 95.2),
 }
 BASELINE = "nearest_frontier"
+RATIO_COLUMNS = [
+    "team_size", "comm_range_m", "method", "baseline", "key", "pairs",
+    "mean_ratio", "mean_ratio_ci", "ratio_of_means", "ratio_of_means_lo", "ratio_of_means_hi",
+]
 
 
 def mean_ci(values) -> tuple[float, float, int]:
@@ -48,39 +52,86 @@ def _num(row: dict, key: str) -> float:
     return float(row[key])
 
 
-def paired_ratios(rows: list[dict], method: str, key: str) -> list[float]:
-    """method / nearest frontier on the same (team, range, map, run), both completed."""
+def paired_values(rows: list[dict], method: str, key: str, baseline: str = BASELINE):
+    """(method's, baseline's) ``key`` on the same (team, range, map, run), both completed."""
     base = {
         (r["team_size"], r["comm_range_m"], r["map_id"], r["run"]): _num(r, key)
         for r in rows
-        if r["method"] == BASELINE and int(r["completed"])
+        if r["method"] == baseline and int(r["completed"])
     }
-    out = []
+    ours, theirs = [], []
     for r in rows:
         k = (r["team_size"], r["comm_range_m"], r["map_id"], r["run"])
         if r["method"] == method and int(r["completed"]) and k in base and base[k] > 0:
-            out.append(_num(r, key) / base[k])
+            ours.append(_num(r, key))
+            theirs.append(base[k])
+    return np.asarray(ours, dtype=float), np.asarray(theirs, dtype=float)
+
+
+def paired_ratios(rows: list[dict], method: str, key: str, baseline: str = BASELINE) -> list[float]:
+    """method / baseline per episode, on the same (team, range, map, run), both completed."""
+    ours, theirs = paired_values(rows, method, key, baseline)
+    return list(ours / theirs)
+
+
+def ratio_of_means(ours, theirs, resamples: int = 2000, seed: int = 0) -> tuple[float, float, float]:
+    """mean(ours) / mean(theirs) over paired episodes, and its 95 % bootstrap interval (pairs
+    resampled together; a fixed seed, so a report is reproducible)."""
+    if len(ours) == 0:
+        return math.nan, math.nan, math.nan
+    point = float(ours.mean() / theirs.mean())
+    idx = np.random.default_rng(seed).integers(0, len(ours), (resamples, len(ours)))
+    boot = ours[idx].mean(1) / theirs[idx].mean(1)
+    lo, hi = np.percentile(boot, [2.5, 97.5])
+    return point, float(lo), float(hi)
+
+
+def ratio_rows(rows: list[dict], baselines=(BASELINE,)) -> list[dict]:
+    """Every method against every baseline, per team and range, for time and distance: the mean
+    of per-episode ratios (± 95 % CI) and the ratio of mean values (bootstrap 95 % interval)."""
+    out = []
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    for comm in sorted({r["comm_range_m"] for r in rows}, key=lambda c: float(c)):
+        for n in sorted({int(r["team_size"]) for r in rows}):
+            here = [r for r in rows if r["comm_range_m"] == comm and int(r["team_size"]) == n]
+            for baseline in baselines:
+                for method in methods:
+                    for key in ("time_s", "distance_m"):
+                        ours, theirs = paired_values(here, method, key, baseline)
+                        if not len(ours):
+                            continue
+                        m, half, _ = mean_ci(ours / theirs)
+                        point, lo, hi = ratio_of_means(ours, theirs)
+                        out.append({
+                            "team_size": n, "comm_range_m": comm, "method": method, "baseline": baseline,
+                            "key": key, "pairs": len(ours), "mean_ratio": round(m, 4),
+                            "mean_ratio_ci": round(half, 4), "ratio_of_means": round(point, 4),
+                            "ratio_of_means_lo": round(lo, 4), "ratio_of_means_hi": round(hi, 4),
+                        })
     return out
 
 
-def table_markdown(rows: list[dict]) -> str:
-    """Table 2's layout per communication range: mean ± 95 % CI over completed episodes."""
+def table_markdown(rows: list[dict], baselines=(BASELINE,)) -> str:
+    """Table 2's layout per communication range: mean ± 95 % CI over completed episodes, and paired
+    ratios (mean of per-episode ratios ± 95 % CI) against each of ``baselines``."""
     methods = list(dict.fromkeys(r["method"] for r in rows))
     lines = [
         "# Exploration time and distance (Table 2 layout)",
         "",
-        "Means ± 95 % CI over completed episodes; ratios are paired (same map, starts, team and range) "
-        f"against {BASELINE}, over pairs where both completed. Paper: Table 2 of the TBDE-Net paper "
-        "(its communication range is not stated).",
+        "Means ± 95 % CI over completed episodes; ratios are the mean of per-episode ratios, paired "
+        f"(same map, starts, team and range) against {', '.join(baselines)}, over pairs where both "
+        "completed (ratios.csv also has the ratio of mean values, with a bootstrap interval). "
+        "Paper: Table 2 of the TBDE-Net paper (its communication range is not stated).",
         "",
     ]
+    ratio_heads = [f"{what} / {b}" for b in baselines for what in ("time", "distance")]
     for comm in sorted({r["comm_range_m"] for r in rows}, key=lambda c: float(c)):
         lines += [
             f"## Communication range {comm} m",
             "",
             "| team | method | episodes | completed | time (s) | distance (m) | paper time (s) | "
-            "paper distance (m) | time / NF | distance / NF |",
-            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+            "paper distance (m) | " + " | ".join(ratio_heads) + " |",
+            "| --- " * (8 + len(ratio_heads)) + "|",
         ]
         sub = [r for r in rows if r["comm_range_m"] == comm]
         for n in sorted({int(r["team_size"]) for r in sub}):
@@ -93,13 +144,16 @@ def table_markdown(rows: list[dict]) -> str:
                 d = mean_ci([_num(r, "distance_m") for r in ok])
                 paper = PAPER_TABLE2.get((n, method))
                 here = [r for r in rows if r["comm_range_m"] == comm and int(r["team_size"]) == n]
-                rt = mean_ci(paired_ratios(here, method, "time_s"))
-                rd = mean_ci(paired_ratios(here, method, "distance_m"))
+                ratios = [
+                    _fmt(*mean_ci(paired_ratios(here, method, key, b))[:2], digits=3)
+                    for b in baselines
+                    for key in ("time_s", "distance_m")
+                ]
                 lines.append(
                     f"| {n} | {method} | {len(eps)} | {len(ok) / len(eps):.0%} | "
                     f"{_fmt(*t[:2])} | {_fmt(*d[:2])} | "
                     f"{paper[0] if paper else '–'} | {paper[1] if paper else '–'} | "
-                    f"{_fmt(*rt[:2], digits=3)} | {_fmt(*rd[:2], digits=3)} |"
+                    + " | ".join(ratios) + " |"
                 )
         lines.append("")
     return "\n".join(lines)
@@ -210,7 +264,26 @@ def figure8(rows: list[dict], curves: list[dict], path) -> pathlib.Path:
     return _save(plt, fig, path)
 
 
-def write_report(rows: list[dict], curves: list[dict], out) -> list[pathlib.Path]:
+def check_baselines(baselines, methods) -> tuple[str, ...]:
+    """The ``baselines`` to report ratios against: a non-empty subset of the swept ``methods``."""
+    baselines = tuple(baselines)
+    if not baselines:
+        raise ValueError(f"baselines is empty; name one or more of the swept methods {list(methods)}")
+    missing = [b for b in baselines if b not in methods]
+    if missing:
+        raise ValueError(f"baselines {missing} are not among the swept methods {list(methods)}")
+    return baselines
+
+
+def write_report(rows: list[dict], curves: list[dict], out, baselines=(BASELINE,)) -> list[pathlib.Path]:
+    """table.md, ratios.csv, fig7.png and fig8.png in ``out``."""
+    import csv
+
     out = pathlib.Path(out)
-    (out / "table.md").write_text(table_markdown(rows) + "\n")
-    return [out / "table.md", figure7(rows, out / "fig7.png"), figure8(rows, curves, out / "fig8.png")]
+    (out / "table.md").write_text(table_markdown(rows, baselines) + "\n")
+    with open(out / "ratios.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=RATIO_COLUMNS)
+        writer.writeheader()
+        writer.writerows(ratio_rows(rows, baselines))
+    return [out / "table.md", out / "ratios.csv", figure7(rows, out / "fig7.png"),
+            figure8(rows, curves, out / "fig8.png")]

@@ -88,6 +88,11 @@ class TBDECritic(nn.Module):
     output: each robot's chosen cell and its offset from that robot. A one-cell map layer reaches
     the encoder through per-pixel weights only, so its gradient with respect to other cells is
     uninformative until every pixel's weight is learned; the coordinates give a smooth one at once.
+
+    ``linear_travel=True`` (needs ``distances`` and ``action_features``; not in the paper) adds
+    ``sum_j w_ij travel_j`` to ``Q_i``: a learned linear term (weights start at 0) in every robot's
+    travel feature, beside the MLP. Time costs reward linearly, so this term is the shape of the
+    answer; through the MLP alone the slope was learned 20-50x too small in ~700 updates (README).
     """
 
     def __init__(
@@ -100,6 +105,7 @@ class TBDECritic(nn.Module):
         share_params: bool = False,
         action_features: bool = True,
         distances: bool = False,
+        linear_travel: bool = False,
         **encoder_kwargs,
     ):
         super().__init__()
@@ -129,6 +135,18 @@ class TBDECritic(nn.Module):
             )
 
         self.heads = AgentStack(head_copy, n_agents, share_params, feature_dims=1)
+        self.linear_travel = None
+        if linear_travel:
+            if not (self.distances and self.use_action_features):
+                raise ValueError("linear_travel needs distances=True and action_features=True (it reads "
+                                 "the travel action feature)")
+
+            def travel_copy():
+                lin = nn.Linear(n_agents, 1, bias=False)
+                nn.init.zeros_(lin.weight)  # starts as the plain critic
+                return lin
+
+            self.linear_travel = AgentStack(travel_copy, n_agents, share_params, feature_dims=1)
 
     def forward(self, global_map, cells, goals, action_mask, *rest) -> torch.Tensor:
         """``rest``: (target_distance, goal_distance, actions) with distances, else (actions,)."""
@@ -139,10 +157,15 @@ class TBDECritic(nn.Module):
                              f"action_mask; got {len(rest)} tensors")
         target_distance, goal_distance = dist if dist else (None, None)
         z = self.encoders(self.channels(global_map, cells, goals, action_mask, actions, target_distance))
-        if self.use_action_features:
-            f = action_features(actions, cells, self.map_size, target_distance, goal_distance)
-            z = torch.cat([z, f.unsqueeze(-2).expand(*z.shape[:-1], f.shape[-1])], -1)
-        return self.heads(z)
+        if not self.use_action_features:
+            return self.heads(z)
+        f = action_features(actions, cells, self.map_size, target_distance, goal_distance)
+        z = torch.cat([z, f.unsqueeze(-2).expand(*z.shape[:-1], f.shape[-1])], -1)
+        q = self.heads(z)
+        if self.linear_travel is not None:  # + sum_j w_ij travel_j: the travel feature is every 6th
+            travel = f[..., 5::6]
+            q = q + self.linear_travel(travel.unsqueeze(-2).expand(*q.shape[:-1], travel.shape[-1]))
+        return q
 
 
 def make_critic(

@@ -26,6 +26,8 @@ MODEL_KEYS = {
     "cnn",
 }
 
+CRITIC_KEYS = {"mlp_hidden", "head_hidden", "action_features", "linear_travel"}
+
 
 def _encoder_kwargs(cfg: Mapping) -> dict:
     kind = cfg["encoder"]
@@ -43,6 +45,9 @@ def check_model_config(cfg: Mapping) -> None:
     unknown = set(cfg) - MODEL_KEYS
     if unknown:
         raise ValueError(f"unknown model config keys {sorted(unknown)}; allowed: {sorted(MODEL_KEYS)}")
+    unknown = set(cfg.get("critic") or {}) - CRITIC_KEYS
+    if unknown:
+        raise ValueError(f"unknown model.critic keys {sorted(unknown)}; allowed: {sorted(CRITIC_KEYS)}")
     if cfg["pool"] not in ("mean", "flatten"):
         raise ValueError(f"model.pool must be 'mean' or 'flatten', got {cfg['pool']!r}")
     if cfg["memory"] not in ("lstm", "none"):
@@ -87,6 +92,7 @@ def build_actor_critic(cfg: Mapping, map_shape: tuple[int, int], n_agents: int):
         mlp_hidden=tuple(critic_cfg.get("mlp_hidden", cfg["mlp_hidden"])),
         head_hidden=tuple(critic_cfg.get("head_hidden", (256,))),
         action_features=bool(critic_cfg.get("action_features", True)),
+        linear_travel=bool(critic_cfg.get("linear_travel", False)),
         distances=distances,
         **enc,
     )
