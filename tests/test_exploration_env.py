@@ -384,6 +384,24 @@ def test_gymnasium_env_checker():
     check_env(MultiRobotExplorationEnv(invalid_action="nearest", **GYM_KW), skip_render_check=True)
 
 
+
+def test_gymnasium_env_emits_path_lengths_on_request():
+    from gymnasium.utils.env_checker import check_env
+
+    env = MultiRobotExplorationEnv(distances=True, **GYM_KW)
+    assert "target_distance" not in MultiRobotExplorationEnv(**GYM_KW).observation_space.spaces
+    obs, _ = env.reset(seed=2)
+    assert env.observation_space.contains(obs)
+    world = env.world
+    for i in world.asking:
+        targets = world.targets(i)
+        np.testing.assert_allclose(obs["target_distance"][i, targets.cells], targets.distances, rtol=1e-6)
+        assert int((obs["target_distance"][i] > 0).sum()) == len(targets)
+    assert obs["goal_distance"].shape == (2, 1)
+    check_env(MultiRobotExplorationEnv(invalid_action="nearest", distances=True, **GYM_KW),
+              skip_render_check=True)
+
+
 def test_torchrl_gym_env_wrapper():
     env = TransformedEnv(GymEnv(ENV_ID, categorical_action_encoding=True, **GYM_KW), ActionMask())
     check_env_specs(env, seed=0)

@@ -40,7 +40,9 @@ class MultiRobotExplorationEnv(gymnasium.Env):
     seconds since (capped at AGE_CAP_S = 1e4 for never); ``action_mask`` bool (n, H*W) True on
     an acting robot's frontier target cells, and for a non-acting robot a single True at its own
     cell (a placeholder); ``acting`` bool (n,); the server's ``global_map`` uint8 (H, W),
-    ``cells`` int64 (n, 2) and ``goals`` int64 (n, 2).
+    ``cells`` int64 (n, 2) and ``goals`` int64 (n, 2). With ``distances=True`` also the planner's
+    path lengths in cells: ``target_distance`` float32 (n, H*W) from each acting robot to each of
+    its targets (0 elsewhere), and ``goal_distance`` float32 (n, 1) still to travel to each goal.
 
     Action: MultiDiscrete([H*W] * n), one flat cell index per robot; non-acting robots' entries
     are ignored. An acting robot's cell outside its mask raises ValueError
@@ -61,7 +63,8 @@ class MultiRobotExplorationEnv(gymnasium.Env):
 
     def __init__(self, maps: MapSource | None = None, config: WorldConfig | None = None, *,
                  map_seed: int | None = None, map_size: int = 222, map_file: str | None = None,
-                 map_resolution: float | None = None, invalid_action: str = "raise", **world):
+                 map_resolution: float | None = None, invalid_action: str = "raise",
+                 distances: bool = False, **world):
         if sum(x is not None for x in (maps, map_seed, map_file)) > 1:
             raise ValueError("give at most one of maps, map_seed and map_file")
         if invalid_action not in ("raise", "nearest"):
@@ -84,6 +87,7 @@ class MultiRobotExplorationEnv(gymnasium.Env):
             else:
                 maps = functools.partial(random_map, size=map_size, **_res(map_resolution))
         self.invalid_action = invalid_action
+        self.distances = bool(distances)
         self.core = ExplorationCore(maps, config)
         self.config = self.core.config
         n, h, w = self.core.n, self.core.h, self.core.w
@@ -102,6 +106,11 @@ class MultiRobotExplorationEnv(gymnasium.Env):
             "global_map": spaces.Box(0, FREE, (h, w), dtype=np.uint8),
             "cells": spaces.Box(0, np.broadcast_to(hi, (n, 2)).copy(), (n, 2), dtype=np.int64),
             "goals": spaces.Box(-1, np.broadcast_to(hi, (n, 2)).copy(), (n, 2), dtype=np.int64),
+            # a shortest path visits each cell at most once, each step <= sqrt(2) cells: < 2 H W
+            **({
+                "target_distance": spaces.Box(0.0, 2.0 * h * w, (n, h * w), dtype=np.float32),
+                "goal_distance": spaces.Box(0.0, 2.0 * h * w, (n, 1), dtype=np.float32),
+            } if self.distances else {}),
         })
         self.action_space = spaces.MultiDiscrete([h * w] * n)
 
@@ -111,7 +120,7 @@ class MultiRobotExplorationEnv(gymnasium.Env):
         return self.core.world
 
     def _obs(self) -> dict[str, np.ndarray]:
-        obs = self.core.observe()
+        obs = self.core.observe(self.distances)
         obs["acting"] = obs["acting"][:, 0]
         return obs
 
