@@ -21,9 +21,8 @@ CRITIC_IN_KEYS = [
 VALUE_KEY = (AGENTS, "state_action_value")
 #: With ``distances=True``: each robot's path still to travel to its goal (the env's key).
 GOAL_DISTANCE_KEY = ("state", "goal_distance")
-#: The travel feature's unit, in cells (1 m at 0.1 m per cell). Q changes by ~0.2 per cell
-#: travelled with the default reward scale, so a weight of ~ -2 per unit: within Adam's reach
-#: in a few hundred updates, unlike the ~ -10 that lengths over the map side would need.
+#: The travel feature's unit, in cells (1 m at 0.1 m per cell): a few units on the small maps, so
+#: its weights move at Adam's step size per unit of Q, which paths over the map side would not.
 TRAVEL_UNIT_CELLS = 10.0
 
 
@@ -91,8 +90,9 @@ class TBDECritic(nn.Module):
 
     ``linear_travel=True`` (needs ``distances`` and ``action_features``; not in the paper) adds
     ``sum_j w_ij travel_j`` to ``Q_i``: a learned linear term (weights start at 0) in every robot's
-    travel feature, beside the MLP. Time costs reward linearly, so this term is the shape of the
-    answer; through the MLP alone the slope was learned 20-50x too small in ~700 updates (README).
+    travel feature, beside the MLP. Its slope has one sign in every state, so the actor's gradient
+    favours shorter targets everywhere; through the MLP alone the slope fell with the path length
+    in only 63-81 % of decisions after ~500 updates (README, "What training achieves here").
     """
 
     def __init__(
