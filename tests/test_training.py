@@ -33,7 +33,7 @@ def tiny_cfg(out, *overrides):
 
 
 def tiny_models(encoder="transformer", memory="lstm", share_params=False, n=2, distances=False):
-    extra = ["model.distances=true", "model.head.skip=true"] if distances else []
+    extra = SMALL_EXTENSIONS[:3] if distances else []
     cfg = tiny_cfg(
         "unused", f"model.encoder={encoder}", f"model.memory={memory}", f"model.share_params={share_params}",
         *extra,
@@ -238,7 +238,8 @@ def test_targets_td0_and_td_lambda():
 
 
 # ------------------------------------------------------------------ training runs
-SMALL_EXTENSIONS = ["model.distances=true", "model.head.skip=true", "algo.discount=time"]
+SMALL_EXTENSIONS = ["model.distances=true", "model.head.skip=true", "model.critic.linear_travel=true",
+                    "algo.discount=time"]
 
 
 @pytest.mark.parametrize("extensions", [[], SMALL_EXTENSIONS])
@@ -259,6 +260,10 @@ def test_tiny_run_end_to_end(tmp_path, extensions):
     first = load_checkpoint(out / "checkpoints" / "ep0000002.pt")
     k = next(k for k in ckpt["actor"] if k.endswith("weight"))
     assert not torch.equal(ckpt["actor"][k], first["actor"][k]), "parameters must change while training"
+    travel = [v for k, v in ckpt["loss"].items()
+              if k.startswith("value_network_params") and "linear_travel" in k]
+    assert len(travel) == (2 if extensions else 0)  # one per robot's critic
+    assert all((w != 0).any() for w in travel), "the linear travel weights start at 0 and must learn"
 
 
 def test_resume_and_mismatch_errors(tmp_path):
