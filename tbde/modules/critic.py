@@ -90,9 +90,10 @@ class TBDECritic(nn.Module):
 
     ``linear_travel=True`` (needs ``distances`` and ``action_features``; not in the paper) adds
     ``sum_j w_ij travel_j`` to ``Q_i``: a learned linear term (weights start at 0) in every robot's
-    travel feature, beside the MLP. Its slope has one sign in every state, so the actor's gradient
-    favours shorter targets everywhere; through the MLP alone the slope fell with the path length
-    in only 63-81 % of decisions after ~500 updates (README, "What training achieves here").
+    travel feature, beside the MLP. Its slope is the same in every state, so once it is negative
+    the actor's gradient favours shorter targets everywhere; through the MLP alone the slope fell
+    with the path length in only 63-81 % of decisions after ~500 updates (README, "What training
+    achieves here").
     """
 
     def __init__(
