@@ -5,6 +5,7 @@
 #   tbde-eval out=runs/eval-small              run into (or resume) a fixed folder
 #   tbde-eval methods=[tbde_net,nearest_frontier,random_frontier] checkpoint=runs/train/<run>/checkpoints/best.pt \
 #             team_sizes=[2] map_size=64 env.sensor_range_m=3      a trained policy beside the baselines
+#             baselines=[random_frontier,nearest_frontier]         (ratios against both)
 defaults:
   - env: default
   - protocol: small
