@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import math
 import pathlib
 from collections import defaultdict
@@ -277,8 +278,6 @@ def check_baselines(baselines, methods) -> tuple[str, ...]:
 
 def write_report(rows: list[dict], curves: list[dict], out, baselines=(BASELINE,)) -> list[pathlib.Path]:
     """table.md, ratios.csv, fig7.png and fig8.png in ``out``."""
-    import csv
-
     out = pathlib.Path(out)
     (out / "table.md").write_text(table_markdown(rows, baselines) + "\n")
     with open(out / "ratios.csv", "w", newline="") as f:
