@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import itertools
 import math
 import pathlib
 from collections import defaultdict
@@ -92,23 +93,22 @@ def ratio_rows(rows: list[dict], baselines=(BASELINE,)) -> list[dict]:
     of per-episode ratios (± 95 % CI) and the ratio of mean values (bootstrap 95 % interval)."""
     out = []
     methods = list(dict.fromkeys(r["method"] for r in rows))
-    for comm in sorted({r["comm_range_m"] for r in rows}, key=lambda c: float(c)):
-        for n in sorted({int(r["team_size"]) for r in rows}):
-            here = [r for r in rows if r["comm_range_m"] == comm and int(r["team_size"]) == n]
-            for baseline in baselines:
-                for method in methods:
-                    for key in ("time_s", "distance_m"):
-                        ours, theirs = paired_values(here, method, key, baseline)
-                        if not len(ours):
-                            continue
-                        m, half, _ = mean_ci(ours / theirs)
-                        point, lo, hi = ratio_of_means(ours, theirs)
-                        out.append({
-                            "team_size": n, "comm_range_m": comm, "method": method, "baseline": baseline,
-                            "key": key, "pairs": len(ours), "mean_ratio": round(m, 4),
-                            "mean_ratio_ci": round(half, 4), "ratio_of_means": round(point, 4),
-                            "ratio_of_means_lo": round(lo, 4), "ratio_of_means_hi": round(hi, 4),
-                        })
+    comms = sorted({r["comm_range_m"] for r in rows}, key=lambda c: float(c))
+    teams = sorted({int(r["team_size"]) for r in rows})
+    for comm, n in itertools.product(comms, teams):
+        here = [r for r in rows if r["comm_range_m"] == comm and int(r["team_size"]) == n]
+        for baseline, method, key in itertools.product(baselines, methods, ("time_s", "distance_m")):
+            ours, theirs = paired_values(here, method, key, baseline)
+            if not len(ours):
+                continue
+            m, half, _ = mean_ci(ours / theirs)
+            point, lo, hi = ratio_of_means(ours, theirs)
+            out.append({
+                "team_size": n, "comm_range_m": comm, "method": method, "baseline": baseline, "key": key,
+                "pairs": len(ours), "mean_ratio": round(m, 4), "mean_ratio_ci": round(half, 4),
+                "ratio_of_means": round(point, 4), "ratio_of_means_lo": round(lo, 4),
+                "ratio_of_means_hi": round(hi, 4),
+            })
     return out
 
 

@@ -163,8 +163,8 @@ class TBDECritic(nn.Module):
         f = action_features(actions, cells, self.map_size, target_distance, goal_distance)
         z = torch.cat([z, f.unsqueeze(-2).expand(*z.shape[:-1], f.shape[-1])], -1)
         q = self.heads(z)
-        if self.linear_travel is not None:  # + sum_j w_ij travel_j: the travel feature is every 6th
-            travel = f[..., 5::6]
+        if self.linear_travel is not None:  # + sum_j w_ij travel_j: travel is each robot's last feature
+            travel = f.unflatten(-1, (cells.shape[-2], -1))[..., -1]
             q = q + self.linear_travel(travel.unsqueeze(-2).expand(*q.shape[:-1], travel.shape[-1]))
         return q
 
