@@ -21,11 +21,11 @@ $(DEV_STAMP): pyproject.toml | $(BIN)/python
 
 # The main job: train TBDE-Net with the small preset (<= 15 min on 2 cores) into runs/train/<date>.
 run: $(STAMP)
-	$(BIN)/tbde-train experiment=small
+	$(BIN)/tbde-train preset=cpu_small
 
 # One nearest-frontier exploration episode; metrics on stdout, a PNG in runs/explore.
 explore: $(STAMP)
-	$(BIN)/tbde-explore --out runs/explore
+	$(BIN)/tbde-explore out=runs/explore
 
 test: $(DEV_STAMP)
 	$(BIN)/ruff check .

@@ -16,11 +16,11 @@ import sys
 import numpy as np
 from tqdm import tqdm
 
-from tbde.envs.config import WorldConfig
-from tbde.envs.maps import random_map
-from tbde.envs.world import ExplorationWorld
-from tbde.episode import run_episode
 from tbde.methods import NearestFrontier
+from tbde.methods.episode import run_episode
+from tbde.world.config import WorldConfig
+from tbde.world.maps import random_map
+from tbde.world.world import ExplorationWorld
 
 
 def main() -> None:

@@ -21,8 +21,9 @@ import time
 import cv2
 import torch
 
-from tbde.envs import ExplorationWorld, WorldConfig, random_map
-from tbde.envs.exploration_env import ExplorationEnv, MaskedRandomPolicy
+from tbde.envs.random_policy import MaskedRandomPolicy
+from tbde.envs.torchrl_env import ExplorationEnv
+from tbde.world import ExplorationWorld, WorldConfig, random_map
 
 cv2.setNumThreads(1)
 torch.set_num_threads(1)

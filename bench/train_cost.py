@@ -11,7 +11,7 @@ Measures, and prints as JSON on the last line:
 
     python bench/train_cost.py                      # the paper's configuration on this CPU
     python bench/train_cost.py --device cuda        # the same on a GPU
-    python bench/train_cost.py --experiment small   # the small preset's sizes
+    python bench/train_cost.py --preset cpu_small   # the small preset's sizes
 """
 
 from __future__ import annotations
@@ -28,14 +28,15 @@ from omegaconf import OmegaConf
 from tensordict.nn import InteractionType, set_interaction_type
 from torchrl.envs import Compose, InitTracker, TransformedEnv
 
-from tbde.envs import ExplorationWorld, WorldConfig, random_map
-from tbde.envs.exploration_env import ExplorationEnv
-from tbde.episode import run_episode
+import tbde.cli.configs  # noqa: F401  (registers the config schemas)
+from tbde.envs.torchrl_env import ExplorationEnv
 from tbde.methods import NearestFrontier
-from tbde.modules import primer
+from tbde.methods.episode import run_episode
+from tbde.modules import find_lstm, primer, uses_distances
 from tbde.modules.factory import build_actor_critic
 from tbde.objectives import MADDPGLoss
-from tbde.replay import make_replay_buffer, mark_segments
+from tbde.training.replay import make_replay_buffer, mark_segments
+from tbde.world import ExplorationWorld, random_map
 
 CONFIGS = str(pathlib.Path(__file__).resolve().parents[1] / "configs")
 
@@ -53,7 +54,7 @@ def timed(fn, repeats: int, sync) -> float:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument(
-        "--experiment", default=None, help="a configs/experiment preset (default: the paper's sizes)"
+        "--preset", default=None, help="a configs/preset preset (default: the paper's sizes)"
     )
     p.add_argument("--device", default="cpu")
     p.add_argument("--threads", type=int, default=2, help="CPU threads for the update")
@@ -63,14 +64,14 @@ def main() -> None:
     p.add_argument("--updates", type=int, default=2, help="timed updates")
     p.add_argument("--steps", type=int, default=160, help="decision steps of rollout for the replay buffer")
     args = p.parse_args()
-    over = [f"experiment={args.experiment}"] if args.experiment else []
+    over = [f"preset={args.preset}"] if args.preset else []
     with initialize_config_dir(config_dir=CONFIGS, version_base="1.3"):
-        cfg = compose("train", overrides=over)
+        cfg = OmegaConf.to_object(compose("train", overrides=over))
     dev = torch.device(args.device)
     sync = torch.cuda.synchronize if dev.type == "cuda" else (lambda: None)
-    size = int(cfg.map_size)
-    model = OmegaConf.to_container(cfg.model, resolve=True)
-    world_cfg = WorldConfig.from_dict(OmegaConf.to_container(cfg.env, resolve=True))
+    size = cfg.map_size
+    model = cfg.model
+    world_cfg = cfg.env
     n = world_cfg.n_robots
     torch.manual_seed(0)
     actor, critic = build_actor_critic(model, (size, size), n)
@@ -84,8 +85,8 @@ def main() -> None:
 
     maps = [random_map(s, size=size) for s in range(3)]
     env = TransformedEnv(
-        ExplorationEnv(maps, world_cfg, seed=0, distances=actor.net.distances),
-        Compose(InitTracker(), *([primer(actor, n)] if actor.net.lstm is not None else [])),
+        ExplorationEnv(maps, world_cfg, seed=0, distances=uses_distances(actor)),
+        Compose(InitTracker(), *([primer(actor, n)] if find_lstm(actor) is not None else [])),
     )
     with torch.no_grad():
         data = env.rollout(args.steps, actor.to("cpu"), break_when_any_done=False)
@@ -126,7 +127,7 @@ def main() -> None:
 
     # update time
     torch.set_num_threads(args.threads)
-    loss = MADDPGLoss(actor, critic, gamma=float(cfg.algo.gamma))
+    loss = MADDPGLoss(actor, critic, cfg.algo)
     opt = torch.optim.Adam(loss.parameters(), lr=1e-3)
 
     def update():
@@ -136,10 +137,10 @@ def main() -> None:
         opt.step()
 
     upd = timed(update, args.updates, sync)
-    fpb, upb = int(cfg.collector.frames_per_batch), int(cfg.algo.updates_per_batch)
+    fpb, upb = int(cfg.collector.frames_per_batch), cfg.trainer.updates_per_batch
     per_episode = decisions * (env_step + team) + decisions / fpb * upb * upd
     res = {
-        "config": args.experiment or "paper",
+        "config": args.preset or "paper",
         "device": str(dev),
         "map": size,
         "robots": n,

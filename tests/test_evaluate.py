@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 import tbde.evaluation.sweep as sweep_mod
-from tbde.envs import ExplorationWorld, WorldConfig
 from tbde.evaluation import Sweep, SweepError, folder_maps, random_maps, run_sweep, write_report
 from tbde.evaluation.report import ratio_rows, table_markdown
 from tbde.evaluation.sweep import CURVE_COLUMNS, RESULT_COLUMNS, read_rows, start_seed
+from tbde.world import ExplorationWorld, WorldConfig
 
 SMALL = WorldConfig(sensor_range_m=4.0, min_frontier_size=5)
 
@@ -219,7 +219,7 @@ def test_cli_small_run(tmp_path):
     cmd = [
         sys.executable,
         "-m",
-        "tbde.evaluate",
+        "tbde.cli.evaluate",
         f"out={out}",
         "n_maps=1",
         "runs=1",

@@ -17,20 +17,18 @@ from torchrl.envs import ActionMask, GymEnv, ParallelEnv, TransformedEnv
 from torchrl.envs.utils import check_env_specs, step_mdp
 
 import tbde.envs  # noqa: F401  (registers the Gymnasium id)
-from tbde.envs import WorldConfig, random_map
-from tbde.envs.cells import FREE
-from tbde.envs.core import AGE_CAP_S, REWARD_TERMS
-from tbde.envs.exploration_env import (
-    ACTING_KEY,
-    ACTION_KEY,
-    MASK_KEY,
-    REWARD_KEY,
-    ExplorationEnv,
-    MaskedRandomPolicy,
-    masked_action_ok,
-)
-from tbde.envs.frontiers import frontier_mask
 from tbde.envs.gym_env import ENV_ID, MultiRobotExplorationEnv
+from tbde.envs.keys import ACTING as ACTING_KEY
+from tbde.envs.keys import ACTION as ACTION_KEY
+from tbde.envs.keys import ACTION_MASK as MASK_KEY
+from tbde.envs.keys import REWARD as REWARD_KEY
+from tbde.envs.keys import REWARD_TERM_NAMES as REWARD_TERMS
+from tbde.envs.observation import AGE_CAP_S
+from tbde.envs.random_policy import MaskedRandomPolicy, masked_action_ok
+from tbde.envs.torchrl_env import ExplorationEnv
+from tbde.world import WorldConfig, random_map
+from tbde.world.cells import FREE
+from tbde.world.frontiers import frontier_mask
 
 SIZE = 80
 

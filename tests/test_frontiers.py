@@ -1,11 +1,11 @@
-"""Tests for tbde.envs.frontiers: the robust and paper frontier pipelines, targets, live-goal checks."""
+"""Tests for tbde.world.frontiers: the robust and paper frontier pipelines, targets, live-goal checks."""
 
 import cv2
 import numpy as np
 import pytest
 
-from tbde.envs.cells import FREE, OBSTACLE, UNKNOWN
-from tbde.envs.frontiers import (
+from tbde.world.cells import FREE, OBSTACLE, UNKNOWN
+from tbde.world.frontiers import (
     CANNY_HIGH,
     CANNY_LOW,
     FrontierTargets,
@@ -14,7 +14,7 @@ from tbde.envs.frontiers import (
     goal_is_live,
     in_live_cluster,
 )
-from tbde.envs.planning import PathsFrom, Planner, reachable_from
+from tbde.world.planning import PathsFrom, Planner, reachable_from
 
 _CHARS = {".": FREE, "#": OBSTACLE, "?": UNKNOWN}
 

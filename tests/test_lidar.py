@@ -1,4 +1,4 @@
-"""Tests for tbde.envs.lidar: the visibility trie and the compiled scan (coverage, occlusion, bookkeeping)."""
+"""tbde.world.lidar: the visibility trie and the compiled scan (coverage, occlusion, bookkeeping)."""
 
 import math
 
@@ -6,9 +6,9 @@ import cv2
 import numpy as np
 import pytest
 
-from tbde.envs.cells import FREE, OBSTACLE, UNKNOWN
-from tbde.envs.lidar import flat_rays, ray_tree, scan_into
-from tbde.envs.maps import random_map
+from tbde.world.cells import FREE, OBSTACLE, UNKNOWN
+from tbde.world.lidar import flat_rays, ray_tree, scan_into
+from tbde.world.maps import random_map
 
 RADII = [0, 1, 1.5, 2, 5, 12.5, 20, 40]
 

@@ -1,4 +1,4 @@
-"""Tests for tbde.envs.maps: GridMap validation, paper section 5.1 random maps, ROS map loading/saving."""
+"""Tests for tbde.world.maps: GridMap validation, paper section 5.1 random maps, ROS map loading/saving."""
 
 import math
 import pathlib
@@ -10,7 +10,7 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tbde.envs.maps import GridMap, MapError, default_n_obstacles, load_map, random_map, save_map
+from tbde.world.maps import GridMap, MapError, default_n_obstacles, load_map, random_map, save_map
 
 
 def _wall_cells(size: int) -> int:

@@ -8,14 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from tbde.envs.cells import FREE, OBSTACLE, UNKNOWN
-from tbde.envs.config import WorldConfig
-from tbde.envs.frontiers import FrontierTargets
-from tbde.envs.lidar import flat_rays, scan_into
-from tbde.envs.maps import random_map
-from tbde.envs.world import ExplorationWorld, RobotView
-from tbde.episode import run_episode
 from tbde.methods import (
+    CLASSICAL_METHODS,
     METHODS,
     Assignment,
     CoordinatedUtility,
@@ -27,9 +21,17 @@ from tbde.methods import (
     make_method,
     predict_teammate,
 )
-from tbde.methods.common import PlannerCache, Teammate, information_gain, teammates
+from tbde.methods.episode import run_episode
+from tbde.methods.information_gain import information_gain
+from tbde.methods.teammates import PlannerCache, Teammate, teammates
+from tbde.world.cells import FREE, OBSTACLE, UNKNOWN
+from tbde.world.config import WorldConfig
+from tbde.world.frontiers import FrontierTargets
+from tbde.world.lidar import flat_rays, scan_into
+from tbde.world.maps import random_map
+from tbde.world.world import ExplorationWorld, RobotView
 
-NAMES = sorted(METHODS)
+NAMES = sorted(CLASSICAL_METHODS)
 COORDINATED = ["next_best_view", "planning_based", "coordinated_utility", "assignment"]
 # 120 x 120 maps (12 m): a 4 m LiDAR leaves something to explore; 5-cell clusters still count
 SMALL = dict(sensor_range_m=4.0, min_frontier_size=5, start_spread_m=None)
@@ -320,7 +322,7 @@ def test_information_gain_in_the_open_and_behind_a_wall():
     config = WorldConfig(n_robots=1, sensor_range_m=2.0)
     view = RobotView(0, 0.0, (30, 30), known, targets, np.full((1, 2), -1), np.full((1, 2), -1),
                      np.full(1, np.inf), 0.1, config)
-    from tbde.envs.lidar import ray_tree
+    from tbde.world.lidar import ray_tree
 
     in_range = ray_tree(20.0).cells.shape[0]
     assert information_gain(view, coarse=1)[0] == pytest.approx((in_range - 1) * 0.01)
@@ -334,9 +336,10 @@ def test_information_gain_in_the_open_and_behind_a_wall():
 
 # -------------------------------------------------------------------- registry
 def test_registry_and_make_method():
-    assert set(METHODS) == {"nearest_frontier", "next_best_view", "planning_based", "coordinated_utility",
-                            "assignment", "random_frontier"}
-    for name, cls in METHODS.items():
+    assert set(CLASSICAL_METHODS) == {"nearest_frontier", "next_best_view", "planning_based",
+                                      "coordinated_utility", "assignment", "random_frontier"}
+    assert set(METHODS) == set(CLASSICAL_METHODS) | {"tbde_net"}
+    for name, cls in CLASSICAL_METHODS.items():
         m = make_method(name)
         assert isinstance(m, cls) and m.name == name
     assert make_method("random_frontier", seed=3).seed == 3

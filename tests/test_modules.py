@@ -227,8 +227,10 @@ def test_skip_head_logit_follows_the_cell_it_is_at(scale):
     dist = torch.zeros(1, 2, 24 * 24)
     dist[0, 0, 5] = 10.0
     td["agents", "observation", "target_distance"] = dist
-    net = actor.net
-    out = net.head.heads[0].out
+    from tbde.modules import SkipHead
+
+    head = next(m for m in actor.modules() if isinstance(m, SkipHead))
+    out = head.heads[0].out
     assert (out.weight[:, -8:] == 0).all()  # the input layers' weights start at zero
     with torch.no_grad():
         out.weight[:, :-1] = 0.0  # isolate the path-length input (last layer)
@@ -236,7 +238,6 @@ def test_skip_head_logit_follows_the_cell_it_is_at(scale):
         a = actor(td.clone())["agents", "logits"]
         td["agents", "observation", "target_distance"][0, 0, 5] = 2.0
         b = actor(td.clone())["agents", "logits"]
-        assert torch.equal(net(*[td[k] for k in net.obs_keys]), b)
     diff = (a - b)[0, 0].reshape(24, 24).abs() > 1e-6
     assert diff.nonzero().tolist() == [[0, 5]]
     assert (a - b)[0, 0, 5].item() == pytest.approx(-8.0 * scale)

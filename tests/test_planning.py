@@ -1,12 +1,12 @@
-"""Tests for tbde.envs.planning: traversability, exact 8-connected Dial shortest paths, early stops."""
+"""Tests for tbde.world.planning: traversability, exact 8-connected Dial shortest paths, early stops."""
 
 import math
 
 import numpy as np
 import pytest
 
-from tbde.envs.cells import FREE, OBSTACLE, UNKNOWN
-from tbde.envs.planning import (
+from tbde.world.cells import FREE, OBSTACLE, UNKNOWN
+from tbde.world.planning import (
     PathsFrom,
     Planner,
     disk_kernel,

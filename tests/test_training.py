@@ -8,20 +8,29 @@ import numpy as np
 import pytest
 import torch
 from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
 from tensordict import TensorDict
 from torchrl.envs import Compose, InitTracker, TransformedEnv
 
-from tbde.checkpoint import CheckpointError, load_checkpoint
-from tbde.envs import WorldConfig, random_map
-from tbde.envs.exploration_env import ExplorationEnv
-from tbde.envs.world import ExplorationWorld
-from tbde.episode import run_episode
-from tbde.learned import PolicyMethod
-from tbde.modules import primer
+import tbde.cli.configs  # noqa: F401  (registers the config schemas)
+from tbde.envs.torchrl_env import ExplorationEnv
+from tbde.methods.episode import run_episode
+from tbde.methods.tbde_net import PolicyMethod
+from tbde.modules import SkipHead, find_lstm, primer, uses_distances
+from tbde.modules.checkpoint import CheckpointError, load_checkpoint
 from tbde.modules.factory import build_actor_critic
 from tbde.objectives import MADDPGLoss, gumbel_softmax_st
-from tbde.replay import make_replay_buffer, mark_segments, pack_grid, pack_mask, unpack_grid, unpack_mask
-from tbde.train import Trainer, TrainingError, train
+from tbde.training.replay import (
+    make_replay_buffer,
+    mark_segments,
+    pack_grid,
+    pack_mask,
+    unpack_grid,
+    unpack_mask,
+)
+from tbde.training.trainer import Trainer, TrainingError, train
+from tbde.world import WorldConfig, random_map
+from tbde.world.world import ExplorationWorld
 
 CONFIGS = str(pathlib.Path(__file__).resolve().parents[1] / "configs")
 SIZE = 40
@@ -29,7 +38,7 @@ SIZE = 40
 
 def tiny_cfg(out, *overrides):
     with initialize_config_dir(config_dir=CONFIGS, version_base="1.3"):
-        return compose("train", overrides=["experiment=tiny", f"out={out}", *overrides])
+        return OmegaConf.to_object(compose("train", overrides=["preset=smoke", f"out={out}", *overrides]))
 
 
 def tiny_models(encoder="transformer", memory="lstm", share_params=False, n=2, distances=False):
@@ -38,10 +47,7 @@ def tiny_models(encoder="transformer", memory="lstm", share_params=False, n=2, d
         "unused", f"model.encoder={encoder}", f"model.memory={memory}", f"model.share_params={share_params}",
         *extra,
     )
-    from omegaconf import OmegaConf
-
-    model = OmegaConf.to_container(cfg.model, resolve=True)
-    return build_actor_critic(model, (SIZE, SIZE), n), model
+    return build_actor_critic(cfg.model, (SIZE, SIZE), n), cfg.model
 
 
 def filled_buffer(actor, n_steps=40, seed=0, n=2, slice_len=4, batch=8):
@@ -49,9 +55,9 @@ def filled_buffer(actor, n_steps=40, seed=0, n=2, slice_len=4, batch=8):
     torch.manual_seed(seed)
     maps = [random_map(s, size=SIZE) for s in range(2)]
     env = ExplorationEnv(maps, WorldConfig(n_robots=n, sensor_range_m=1.5), seed=seed,
-                         distances=actor.net.distances)
+                         distances=uses_distances(actor))
     transforms = [InitTracker()]
-    if actor.net.lstm is not None:
+    if find_lstm(actor) is not None:
         transforms.append(primer(actor, n))
     env = TransformedEnv(env, Compose(*transforms))
     data = env.rollout(n_steps, actor, break_when_any_done=False)
@@ -82,7 +88,7 @@ def test_pack_roundtrip_and_size():
 
 
 def test_pack_keeps_path_lengths_to_half_precision():
-    from tbde.replay import PackMaps
+    from tbde.training.replay import PackMaps
 
     d = torch.zeros(2, 40 * 40)
     d[0, [3, 700]] = torch.tensor([17.0, 31.414213])
@@ -130,7 +136,7 @@ def test_replay_slices_stay_in_one_segment():
 
 def test_memory_per_transition_is_compact():
     """Bytes per stored transition at 222 x 222 with 2 robots (both observations kept)."""
-    from tbde.replay import PackMaps
+    from tbde.training.replay import PackMaps
 
     n, h, w = 2, 222, 222
     obs = TensorDict(
@@ -218,17 +224,21 @@ def _next_q(loss, batch):
 
 def test_targets_td0_and_td_lambda():
     (actor, critic), _ = tiny_models()
-    td0 = MADDPGLoss(actor, critic, gamma=0.9)
-    lam1 = MADDPGLoss(actor, critic, gamma=0.9, value_estimator="td_lambda", lmbda=1.0)
+    td0 = MADDPGLoss(actor, critic, gamma=0.9, reward_scale=1.0)
+    lam1 = MADDPGLoss(actor, critic, gamma=0.9, value_estimator="td_lambda", lmbda=1.0, reward_scale=1.0)
+    half = MADDPGLoss(actor, critic, gamma=0.9, reward_scale=0.5)
+    half.load_state_dict(td0.state_dict(), strict=False)
     lam1.load_state_dict(td0.state_dict(), strict=False)
     batch = rollout_batch(actor, n_steps=60)
     with torch.no_grad():
         target = td0._target(batch.clone())
         q = _next_q(td0, batch)
         ret = lam1._target(batch.clone())
+        scaled = half._target(batch)
     r = batch["next", "agents", "reward"]
     alive = 1 - batch["next", "terminated"].unsqueeze(-2).float()
     assert torch.allclose(target, r + 0.9 * alive * q, atol=1e-5)
+    assert torch.allclose(scaled, 0.5 * r + 0.9 * alive * q, atol=1e-5)
     # lambda = 1: discounted rewards to the slice end, bootstrapped there only
     expect = r[:, -1] + 0.9 * alive[:, -1] * q[:, -1]
     assert torch.allclose(ret[:, -1], expect, atol=1e-4)
@@ -268,10 +278,10 @@ def test_tiny_run_end_to_end(tmp_path, extensions):
 
 def test_resume_and_mismatch_errors(tmp_path):
     out = tmp_path / "run"
-    train(tiny_cfg(out, "episodes=2", "checkpoint.replay_buffer=true"), out)
+    train(tiny_cfg(out, "trainer.episodes=2", "checkpoint.replay_buffer=true"), out)
     last = out / "checkpoints" / "last.pt"
     with pytest.raises(ValueError, match="already holds a run"):
-        Trainer(tiny_cfg(out, "episodes=4"), out)
+        Trainer(tiny_cfg(out, "trainer.episodes=4"), out)
     bad = [
         ("env.n_robots=3", "team size"),
         ("model.d_model=32", "model.d_model"),
@@ -282,7 +292,7 @@ def test_resume_and_mismatch_errors(tmp_path):
         with pytest.raises(CheckpointError, match=words):
             Trainer(tiny_cfg(tmp_path / "other", override, f"resume={last}"), tmp_path / "other")
     mtime = last.stat().st_mtime
-    summary = train(tiny_cfg(tmp_path / "more", "episodes=4", f"resume={last}"), tmp_path / "more")
+    summary = train(tiny_cfg(tmp_path / "more", "trainer.episodes=4", f"resume={last}"), tmp_path / "more")
     assert summary["episodes"] == 4
     assert last.stat().st_mtime == mtime, "resuming elsewhere must not touch the checkpoint"
     resumed = load_checkpoint(tmp_path / "more" / "checkpoints" / "last.pt")
@@ -303,7 +313,8 @@ def test_nan_loss_stops_and_keeps_the_last_good_checkpoint(tmp_path, monkeypatch
 
     monkeypatch.setattr(MADDPGLoss, "forward", poisoned)
     with pytest.raises(TrainingError, match="loss_value is nan"):
-        train(tiny_cfg(out, "episodes=50", "checkpoint.every_episodes=1", "eval.every_episodes=0"), out)
+        train(tiny_cfg(out, "trainer.episodes=50", "checkpoint.every_episodes=1", "eval.every_episodes=0"),
+              out)
     kept = sorted((out / "checkpoints").glob("ep*.pt"))
     assert kept and not (out / "checkpoints" / "last.pt").exists()
     good = load_checkpoint(kept[-1])
@@ -317,7 +328,7 @@ def test_wandb_offline_writes_locally(tmp_path, monkeypatch):
     train(
         tiny_cfg(
             out,
-            "episodes=2",
+            "trainer.episodes=2",
             "logger.backend=wandb",
             "logger.mode=offline",
             "eval.every_episodes=0",
@@ -342,21 +353,18 @@ def test_same_seed_repeats_the_run(tmp_path):
 
 
 def test_small_preset_builds_with_its_extensions():
-    from omegaconf import OmegaConf
-
     with initialize_config_dir(config_dir=CONFIGS, version_base="1.3"):
-        cfg = compose("train", overrides=["experiment=small"])
-    model = OmegaConf.to_container(cfg.model, resolve=True)
-    actor, critic = build_actor_critic(model, (int(cfg.map_size),) * 2, int(cfg.env.n_robots))
-    assert actor.net.distances and actor.net.skip
+        cfg = OmegaConf.to_object(compose("train", overrides=["preset=cpu_small"]))
+    actor, critic = build_actor_critic(cfg.model, (cfg.map_size,) * 2, cfg.env.n_robots)
+    assert uses_distances(actor) and any(isinstance(m, SkipHead) for m in actor.modules())
     assert ("agents", "observation", "target_distance") in critic.in_keys
     assert ("state", "goal_distance") in critic.in_keys
     assert cfg.algo.discount == "time"
 
 
 def test_bad_training_config_is_named():
-    with pytest.raises(ValueError, match="algo.slice_len"):
-        Trainer(tiny_cfg("unused", "algo.slice_len=3"), pathlib.Path("unused"))
+    with pytest.raises(ValueError, match="trainer.slice_len"):
+        Trainer(tiny_cfg("unused", "trainer.slice_len=3"), pathlib.Path("unused"))
     with pytest.raises(ValueError, match="model.encoder"):
         Trainer(tiny_cfg("unused", "model.encoder=mlp"), pathlib.Path("unused"))
     with pytest.raises(ValueError, match="model.head.skip_distance_scale"):
@@ -380,7 +388,7 @@ def test_policy_method_replays_the_env_episode(distances):
         td = env.rollout(1000, actor)
     world_seed = env.base_env.world._seed
     env_metrics = env.base_env.world.metrics()
-    method = PolicyMethod(policy=actor, n_agents=2, map_shape=(SIZE, SIZE))
+    method = PolicyMethod.from_policy(actor, 2, (SIZE, SIZE))
     m = run_episode(ExplorationWorld(grid, cfg), method, seed=world_seed)
     assert m.decisions == env_metrics.decisions == int(td["next", "metrics", "decisions"][-1])
     assert m.time_s == pytest.approx(env_metrics.time_s)
@@ -388,7 +396,7 @@ def test_policy_method_replays_the_env_episode(distances):
 
 def test_tbde_net_in_tbde_eval(tmp_path):
     out = tmp_path / "run"
-    train(tiny_cfg(out, "episodes=2", "eval.every_episodes=0"), out)
+    train(tiny_cfg(out, "trainer.episodes=2", "eval.every_episodes=0"), out)
     ckpt = out / "checkpoints" / "last.pt"
     from tbde.evaluation import Sweep, SweepError, random_maps, run_sweep
 
@@ -415,7 +423,8 @@ def test_multisync_collector_workers(tmp_path):
     out = tmp_path / "run"
     summary = train(
         tiny_cfg(
-            out, "episodes=3", "collector.workers=2", "eval.every_episodes=0", "checkpoint.every_episodes=0"
+            out, "trainer.episodes=3", "collector.workers=2", "eval.every_episodes=0",
+            "checkpoint.every_episodes=0",
         ),
         out,
     )

@@ -7,13 +7,13 @@ import math
 import numpy as np
 import pytest
 
-from tbde.envs.cells import FREE, OBSTACLE, UNKNOWN
-from tbde.envs.config import ConfigError, RewardWeights, WorldConfig
-from tbde.envs.frontiers import frontier_mask
-from tbde.envs.maps import GridMap, random_map
-from tbde.envs.world import ExplorationWorld, GoalError, PlacementError
-from tbde.episode import run_episode
 from tbde.methods import NearestFrontier
+from tbde.methods.episode import run_episode
+from tbde.world.cells import FREE, OBSTACLE, UNKNOWN
+from tbde.world.config import ConfigError, RewardWeights, WorldConfig
+from tbde.world.frontiers import frontier_mask
+from tbde.world.maps import GridMap, random_map
+from tbde.world.world import ExplorationWorld, GoalError, PlacementError
 
 
 def open_map(h: int = 60, w: int = 60) -> GridMap:
@@ -367,17 +367,8 @@ def test_frontiers_of_asking_robots_are_in_their_own_maps():
         world.step(NearestFrontier().goals(world))
 
 
-def test_config_file_matches_the_code_defaults():
-    import pathlib
-
-    import yaml
-
-    path = pathlib.Path(__file__).parents[1] / "configs" / "env" / "default.yaml"
-    assert WorldConfig.from_dict(yaml.safe_load(path.read_text())) == WorldConfig()
-
-
 def test_a_waiting_robot_is_asked_again_when_its_map_changes():
-    from tbde.envs import dynamics as dyn
+    from tbde.world import dynamics as dyn
 
     occ = np.zeros((30, 200), dtype=bool)
     occ[0, :] = occ[-1, :] = occ[:, 0] = occ[:, -1] = True

@@ -1,16 +1,28 @@
-"""The exploration world: maps, LiDAR, planning, frontiers, and ExplorationWorld (no torch)."""
+"""The world as RL environments: TorchRL (`ExplorationEnv`), Gymnasium and PettingZoo.
 
-from tbde.envs.config import ConfigError, RewardWeights, WorldConfig
-from tbde.envs.maps import GridMap, MapError, load_map, random_map, save_map
-from tbde.envs.world import EpisodeMetrics, ExplorationWorld, GoalError, PlacementError, StepResult
+All three sit on `tbde.envs.core.ExplorationCore` and emit what `tbde.envs.observation.observe`
+builds, under the keys of `tbde.envs.keys`. Importing this package registers the Gymnasium id
+"tbde/MultiRobotExploration-v0"; the torch-based names load on first use.
+"""
 
-__all__ = [
-    "ConfigError", "EpisodeMetrics", "ExplorationWorld", "GoalError", "GridMap", "MapError", "PlacementError",
-    "RewardWeights", "StepResult", "WorldConfig", "load_map", "random_map", "save_map",
-]
-
-# Gymnasium: importing tbde.envs registers "tbde/MultiRobotExploration-v0" (tbde.envs.gym_env, no
-# torch). The TorchRL env is tbde.envs.exploration_env.ExplorationEnv (imported on demand: torch).
-from tbde.envs import gym_env as _gym_env  # noqa: E402
+from tbde.envs import gym_env as _gym_env
 
 _gym_env.register()
+
+_LAZY = {
+    "ExplorationEnv": "tbde.envs.torchrl_env",
+    "MaskedRandomPolicy": "tbde.envs.random_policy",
+    "MultiRobotExplorationEnv": "tbde.envs.gym_env",
+    "ExplorationCore": "tbde.envs.core",
+    "MultiRobotExplorationParallelEnv": "tbde.envs.pettingzoo_env",
+}
+
+__all__ = sorted(_LAZY)
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'tbde.envs' has no attribute {name!r}")

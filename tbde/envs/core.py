@@ -2,7 +2,7 @@
 
 `ExplorationCore` holds the map source (one map, a list, or a seeded factory), a cache of
 worlds, the seeded numpy Generator that picks each episode's map and start, the observation
-arrays, and the check of the robots' actions. `tbde.envs.exploration_env.ExplorationEnv`
+arrays, and the check of the robots' actions. `tbde.envs.torchrl_env.ExplorationEnv`
 (TorchRL) and `tbde.envs.gym_env.MultiRobotExplorationEnv` (Gymnasium) are thin layers over it.
 """
 
@@ -14,18 +14,13 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from tbde.envs.cells import FREE
-from tbde.envs.config import WorldConfig
-from tbde.envs.maps import GridMap
-from tbde.envs.world import EpisodeMetrics, ExplorationWorld, StepResult
+from tbde.envs.keys import METRIC_FLOAT_NAMES, METRIC_INT_NAMES
+from tbde.envs.observation import observe
+from tbde.world.cells import FREE
+from tbde.world.config import WorldConfig
+from tbde.world.maps import GridMap
+from tbde.world.world import EpisodeMetrics, ExplorationWorld, StepResult
 
-#: Seconds reported for a teammate never heard from (the world says inf; specs stay finite).
-AGE_CAP_S = 1.0e4
-#: The world's reward terms (`StepResult.reward_terms`), in this order everywhere.
-REWARD_TERMS = ("explore", "repeat", "time", "decision", "complete")
-#: Scalar episode metrics written into every step (running values; final ones at the end).
-METRIC_FLOAT_KEYS = ("time_s", "distance_m", "coverage", "overlap")
-METRIC_INT_KEYS = ("decisions",)
 #: A reset whose episode is already over (nothing to explore from the start) draws again.
 MAX_RESET_TRIES = 8
 #: Worlds kept per env, keyed by map object (a world costs ~1.5 MB at 222 x 222, 2 robots).
@@ -129,7 +124,7 @@ class ExplorationCore:
         world = self._world()
         if world.done:
             m = world.metrics()
-            return m, {k: getattr(m, k) for k in METRIC_FLOAT_KEYS + METRIC_INT_KEYS}
+            return m, {k: getattr(m, k) for k in METRIC_FLOAT_NAMES + METRIC_INT_NAMES}
         return None, {**world.running_metrics(), "overlap": math.nan}  # overlap costs n map passes
 
     # --------------------------------------------------------------- actions
@@ -172,46 +167,6 @@ class ExplorationCore:
     def step(self, action, invalid: str = "raise") -> tuple[StepResult, list[int]]:
         goals, replaced = self.goals(action, invalid)
         return self._world().step(goals), replaced
-
-
-def observe(world: ExplorationWorld, distances: bool = False) -> dict[str, np.ndarray]:
-    """The env's observation arrays of `world` (see `tbde.envs.exploration_env`); fresh copies.
-
-    Shared by the envs and by learned methods that drive an `ExplorationWorld` directly.
-    ``distances`` adds the planner's path lengths (cells): "target_distance" float32 (n, H*W), from
-    each acting robot to each of its targets (0 elsewhere and for non-acting robots), and
-    "goal_distance" float32 (n, 1), what each robot still has to travel to its goal (0: none).
-    """
-    n, h, w = world.n, world.h, world.w
-    cells = world.cells()
-    local = np.stack([world.local_map(i) for i in range(n)])
-    mates = [world.teammates(i) for i in range(n)]
-    mate_cell = np.stack([m["cell"] for m in mates]).astype(np.int64)
-    mate_goal = np.stack([m["goal"] for m in mates]).astype(np.int64)
-    mate_age = np.minimum(np.stack([m["age_s"] for m in mates]), AGE_CAP_S).astype(np.float32)
-    asking = world.asking
-    acting = np.zeros((n, 1), dtype=bool)
-    mask = np.zeros((n, h * w), dtype=bool)
-    dist = np.zeros((n, h * w), dtype=np.float32) if distances else None
-    for i in range(n):
-        if i in asking:
-            acting[i, 0] = True
-            targets = world.targets(i)
-            mask[i, targets.cells] = True
-            if distances:
-                dist[i, targets.cells] = targets.distances
-        else:  # placeholder: a masked distribution never sees an all-False row
-            mask[i, cells[i, 0] * w + cells[i, 1]] = True
-    extra = {}
-    if distances:
-        extra = {"target_distance": dist,
-                 "goal_distance": world.remaining_path().astype(np.float32).reshape(n, 1)}
-    return {**extra,
-        "local_map": local, "cell": cells.astype(np.int64), "teammate_cell": mate_cell,
-        "teammate_goal": mate_goal, "teammate_age": mate_age, "action_mask": mask, "acting": acting,
-        "global_map": np.array(world.global_map, dtype=np.uint8), "cells": cells.astype(np.int64),
-        "goals": world.goals().astype(np.int64),
-    }
 
 
 def _check_map_list(maps) -> list[GridMap]:

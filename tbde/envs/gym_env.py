@@ -20,11 +20,12 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from tbde.envs.cells import FREE
-from tbde.envs.config import WorldConfig
-from tbde.envs.core import AGE_CAP_S, ExplorationCore, MapSource
-from tbde.envs.maps import load_map, random_map
-from tbde.envs.world import ExplorationWorld
+from tbde.envs.core import ExplorationCore, MapSource
+from tbde.envs.observation import AGE_CAP_S
+from tbde.world.cells import FREE
+from tbde.world.config import WorldConfig
+from tbde.world.maps import load_map, random_map
+from tbde.world.world import ExplorationWorld
 
 ENV_ID = "tbde/MultiRobotExploration-v0"
 

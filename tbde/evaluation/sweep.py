@@ -23,10 +23,10 @@ from functools import lru_cache
 import numpy as np
 from tqdm import tqdm
 
-from tbde.envs.config import WorldConfig
-from tbde.envs.maps import GridMap, MapError, load_map, random_map
-from tbde.envs.world import ExplorationWorld, PlacementError
-from tbde.episode import run_episode
+from tbde.methods.episode import run_episode
+from tbde.world.config import WorldConfig
+from tbde.world.maps import GridMap, MapError, load_map, random_map
+from tbde.world.world import ExplorationWorld, PlacementError
 
 RESULT_COLUMNS = [
     "method",

@@ -7,9 +7,10 @@ from tbde.methods.nearest_frontier import NearestFrontier
 from tbde.methods.next_best_view import NextBestView
 from tbde.methods.planning_based import PlanningBased, predict_teammate
 from tbde.methods.random_frontier import RandomFrontier
-from tbde.methods.registry import METHODS, make_method
+from tbde.methods.registry import CLASSICAL_METHODS, LEARNED_METHODS, METHODS, make_method, method_class
+from tbde.methods.tbde_net import PolicyMethod
 
 __all__ = [
-    "METHODS", "Assignment", "CoordinatedUtility", "Method", "NearestFrontier", "NextBestView",
-    "PlanningBased", "RandomFrontier", "make_method", "predict_teammate",
+    "CLASSICAL_METHODS", "LEARNED_METHODS", "METHODS", "Assignment", "CoordinatedUtility", "Method", "NearestFrontier", "NextBestView",
+    "PlanningBased", "PolicyMethod", "RandomFrontier", "make_method", "method_class", "predict_teammate",
 ]

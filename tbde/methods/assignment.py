@@ -7,9 +7,10 @@ import math
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from tbde.envs.world import RobotView
 from tbde.methods.base import Method
-from tbde.methods.common import PlannerCache, available_targets, information_gain, teammates
+from tbde.methods.information_gain import information_gain
+from tbde.methods.teammates import PlannerCache, available_targets, teammates
+from tbde.world.world import RobotView
 
 UTILITIES = ("gain", "cluster")
 UNREACHABLE_COST = 1e9

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from tbde.envs.world import ExplorationWorld, RobotView
+from tbde.world.world import ExplorationWorld, RobotView
 
 
 class Method:

@@ -6,9 +6,8 @@ import math
 
 import numpy as np
 
-from tbde.envs.world import RobotView
 from tbde.methods.base import Method
-from tbde.methods.common import (
+from tbde.methods.teammates import (
     available_targets,
     distance_to_points,
     finite_or,
@@ -16,6 +15,7 @@ from tbde.methods.common import (
     target_rc,
     teammates,
 )
+from tbde.world.world import RobotView
 
 DISCOUNTS = ("subtract", "multiply")
 

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from tbde.envs.world import RobotView
 from tbde.methods.base import Method
+from tbde.world.world import RobotView
 
 
 class NearestFrontier(Method):

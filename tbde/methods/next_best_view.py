@@ -6,16 +6,10 @@ import math
 
 import numpy as np
 
-from tbde.envs.world import RobotView
 from tbde.methods.base import Method
-from tbde.methods.common import (
-    distance_to_points,
-    finite_or,
-    information_gain,
-    linear_overlap,
-    target_rc,
-    teammates,
-)
+from tbde.methods.information_gain import information_gain
+from tbde.methods.teammates import distance_to_points, finite_or, linear_overlap, target_rc, teammates
+from tbde.world.world import RobotView
 
 
 class NextBestView(Method):
@@ -36,15 +30,14 @@ class NextBestView(Method):
       information `age` seconds old. R = `team_radius_m` (default: the LiDAR range).
 
     Reference: G. Colares and L. Chaimowicz, "The next frontier: combining information gain and
-    distance cost for decentralized multi-robot exploration", ACM SAC 2016. The search tool could
-    not retrieve that paper's text, so its exact equation is not reproduced: the product
-    G * exp(-lam * L) is the classic next-best-view utility of González-Baños & Latombe (IJRR
-    2002) that it builds on (gain traded against path cost), and the factor over teammates is
-    the dispersion term the TBDE-Net paper (section 2.1) credits it with ("spreading out the team
-    ... by considering the distance information between them"). Defaults: lam = 0.5 / m (a target
-    2 m farther must offer e = 2.7x the area; 0.2 / m did worse on 10 random 222 x 222 maps,
-    seeds 20000-20009, teams of 2 at 5 m; the paper's value could not be checked), R = LiDAR
-    range, team_weight = 0.9.
+    distance cost for decentralized multi-robot exploration", ACM SAC 2016. Its exact equation is
+    not reproduced (its text was not available): the product G * exp(-lam * L) is the classic
+    next-best-view utility of González-Baños & Latombe (IJRR 2002) that it builds on (gain traded
+    against path cost), and the factor over teammates is the dispersion term the TBDE-Net paper
+    (section 2.1) credits it with ("spreading out the team ... by considering the distance
+    information between them"). Defaults: lam = 0.5 / m (a target 2 m farther must offer
+    e = 2.7x the area; chosen on random maps, the paper gives no value; measured:
+    docs/results.md), R = LiDAR range, team_weight = 0.9.
     """
 
     name = "next_best_view"

@@ -8,19 +8,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tbde.envs.world import RobotView
 from tbde.methods.base import Method
-from tbde.methods.common import (
+from tbde.methods.information_gain import information_gain
+from tbde.methods.teammates import (
     PlannerCache,
     Teammate,
     distance_to_points,
     distance_to_polyline,
     finite_or,
-    information_gain,
     linear_overlap,
     target_rc,
     teammates,
 )
+from tbde.world.world import RobotView
 
 PREDICTIONS = ("line", "path")
 
@@ -130,16 +130,16 @@ class PlanningBased(Method):
     function computed by empathy; Pr(s' | s_j) is the deterministic motion toward the last goal
     (line or path) with an exponential decay after arrival, instead of j's stochastic policy;
     the local coordination of close interactions (robots meeting in a corridor) is left out
-    (the world ignores robot-robot collisions). Defaults: gamma = 0.9 / s and c = 4 m^2/s (the
-    best of a few pairs on 10 random 222 x 222 maps, seeds 20000-20009, teams of 2 at 5 m; the
-    paper gives none for this setting), f = 1, R = LiDAR range, stay_s = 10 s.
+    (the world ignores robot-robot collisions). Defaults: gamma = 0.9 / s and c = 4 m^2/s (chosen
+    on random maps, since the paper gives none for this setting; measured: docs/results.md),
+    f = 1, R = LiDAR range, stay_s = 10 s.
 
     Reference: L. Matignon, L. Jeanpierre, A.-I. Mouaddib, "Coordinated multi-robot exploration
-    under communication constraints using decentralized Markov decision processes", AAAI 2012.
-    The search tool found the paper (abstract: DVF "decoupling the multi-agent problem into a set
-    of individual agent problems", extended to "communication breaks") but not its equations: the
-    DVF equation above is restated from the DVF literature (Schneider et al., ICML 1999, as
-    adapted by Matignon et al.), not checked against the paper's text.
+    under communication constraints using decentralized Markov decision processes", AAAI 2012
+    (DVF "decoupling the multi-agent problem into a set of individual agent problems", extended
+    to "communication breaks"). The DVF equation above is restated from the DVF literature
+    (Schneider et al., ICML 1999, as adapted by Matignon et al.), not checked against the paper's
+    equations, which were not available.
     """
 
     name = "planning_based"

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from tbde.envs.world import RobotView
 from tbde.methods.base import Method
+from tbde.world.world import RobotView
 
 
 class RandomFrontier(Method):

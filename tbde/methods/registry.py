@@ -1,4 +1,4 @@
-"""The methods by name: `METHODS` and `make_method`."""
+"""Every method by name, classical and learned: `METHODS`, `method_class` and `make_method`."""
 
 from __future__ import annotations
 
@@ -9,28 +9,28 @@ from tbde.methods.nearest_frontier import NearestFrontier
 from tbde.methods.next_best_view import NextBestView
 from tbde.methods.planning_based import PlanningBased
 from tbde.methods.random_frontier import RandomFrontier
+from tbde.methods.tbde_net import PolicyMethod
 
-METHODS: dict[str, type[Method]] = {
+#: Methods that need nothing but the robot's view.
+CLASSICAL_METHODS: dict[str, type[Method]] = {
     cls.name: cls
     for cls in (NearestFrontier, NextBestView, PlanningBased, CoordinatedUtility, Assignment, RandomFrontier)
 }
+#: Methods that run a trained policy (they need ``checkpoint=``).
+LEARNED_METHODS: dict[str, type[Method]] = {PolicyMethod.name: PolicyMethod}
+METHODS: dict[str, type[Method]] = {**CLASSICAL_METHODS, **LEARNED_METHODS}
 
 
-#: Methods that need torch, imported on first use so the classical ones stay torch-free.
-LEARNED_METHODS = {"tbde_net": ("tbde.learned", "PolicyMethod")}
+def method_class(name: str) -> type[Method]:
+    cls = METHODS.get(name)
+    if cls is None:
+        raise ValueError(f"unknown method {name!r}; known methods: {', '.join(sorted(METHODS))}")
+    return cls
 
 
 def make_method(name: str, **params) -> Method:
     """A new method by its `name` (see METHODS), built with `params` (its constructor's keywords)."""
-    cls = METHODS.get(name)
-    if cls is None and name in LEARNED_METHODS:
-        import importlib
-
-        module, attr = LEARNED_METHODS[name]
-        cls = getattr(importlib.import_module(module), attr)
-    if cls is None:
-        known = sorted([*METHODS, *LEARNED_METHODS])
-        raise ValueError(f"unknown method {name!r}; known methods: {', '.join(known)}")
+    cls = method_class(name)
     try:
         return cls(**params)
     except TypeError as err:  # an unknown keyword

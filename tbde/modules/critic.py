@@ -6,29 +6,30 @@ import torch
 from tensordict.nn import TensorDictModule
 from torch import nn
 
+from tbde.envs.keys import (
+    ACTION,
+    ACTION_MASK,
+    GLOBAL_MAP,
+    GOAL_DISTANCE,
+    STATE_ACTION_VALUE,
+    STATE_CELLS,
+    STATE_GOALS,
+    TARGET_DISTANCE,
+)
 from tbde.modules.agents import AgentStack
 from tbde.modules.channels import CriticChannels
-from tbde.modules.mfe import make_encoder
-from tbde.modules.policy import AGENTS, DISTANCE_KEY, make_mlp
+from tbde.modules.encoders import make_encoder
+from tbde.modules.layers import make_mlp
 
-CRITIC_IN_KEYS = [
-    ("state", "global_map"),
-    ("state", "cells"),
-    ("state", "goals"),
-    (AGENTS, "action_mask"),
-    (AGENTS, "action"),
-]
-VALUE_KEY = (AGENTS, "state_action_value")
-#: With ``distances=True``: each robot's path still to travel to its goal (the env's key).
-GOAL_DISTANCE_KEY = ("state", "goal_distance")
+CRITIC_IN_KEYS = [GLOBAL_MAP, STATE_CELLS, STATE_GOALS, ACTION_MASK, ACTION]
 #: The travel feature's unit, in cells (1 m at 0.1 m per cell): a few units on the small maps, so
 #: its weights move at Adam's step size per unit of Q, which paths over the map side would not.
 TRAVEL_UNIT_CELLS = 10.0
 
 
-def critic_in_keys(distances: bool = False, action_key=(AGENTS, "action")) -> list:
+def critic_in_keys(distances: bool = False, action_key=ACTION) -> list:
     """The critic's keys in ``TBDECritic.forward``'s order (the action last)."""
-    extra = [DISTANCE_KEY, GOAL_DISTANCE_KEY] if distances else []
+    extra = [TARGET_DISTANCE, GOAL_DISTANCE] if distances else []
     return CRITIC_IN_KEYS[:-1] + extra + [action_key]
 
 
@@ -91,9 +92,8 @@ class TBDECritic(nn.Module):
     ``linear_travel=True`` (needs ``distances`` and ``action_features``; not in the paper) adds
     ``sum_j w_ij travel_j`` to ``Q_i``: a learned linear term (weights start at 0) in every robot's
     travel feature, beside the MLP. Its slope is the same in every state, so once it is negative
-    the actor's gradient favours shorter targets everywhere; through the MLP alone the slope fell
-    with the path length in only 63-81 % of decisions after ~500 updates (README, "What training
-    achieves here").
+    the actor's gradient favours shorter targets everywhere, which the MLP alone does not
+    reliably learn in a short run (measured: docs/results.md).
     """
 
     def __init__(
@@ -170,9 +170,9 @@ class TBDECritic(nn.Module):
 
 
 def make_critic(
-    map_size=(222, 222), encoder="transformer", action_key=(AGENTS, "action"), **kwargs
+    map_size=(222, 222), encoder="transformer", action_key=ACTION, **kwargs
 ) -> TensorDictModule:
     """TensorDictModule writing ("agents", "state_action_value") (..., n, 1)."""
     net = TBDECritic(map_size, encoder, **kwargs)
     in_keys = critic_in_keys(net.distances, action_key)
-    return TensorDictModule(net, in_keys=in_keys, out_keys=[VALUE_KEY])
+    return TensorDictModule(net, in_keys=in_keys, out_keys=[STATE_ACTION_VALUE])

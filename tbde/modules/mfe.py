@@ -1,4 +1,4 @@
-"""Map feature extractors: TBDE-Net's Transformer MFE (paper 4.2, Figure 3) and a CNN baseline.
+"""TBDE-Net's map feature extractor: a Transformer over map patches (paper 4.2, Figure 3).
 
 Both take (..., C, H, W) float maps and return (..., out_dim) features; ``out_dim`` is an
 attribute so heads can be sized from it.
@@ -12,6 +12,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from tbde.modules.layers import flatten_lead
+
 
 def sinusoidal_embedding(n_positions: int, d_model: int) -> torch.Tensor:
     """Fixed (n_positions, d_model) sinusoidal position embedding (Vaswani et al.); odd d ok."""
@@ -21,11 +23,6 @@ def sinusoidal_embedding(n_positions: int, d_model: int) -> torch.Tensor:
     pe[:, 0::2] = torch.sin(pos * div)
     pe[:, 1::2] = torch.cos(pos * div[: d_model // 2])
     return pe
-
-
-def _flatten_lead(x: torch.Tensor, n_trailing: int):
-    lead = x.shape[: x.dim() - n_trailing]
-    return x.reshape(-1, *x.shape[x.dim() - n_trailing :]), lead
 
 
 class TransformerMFE(nn.Module):
@@ -85,55 +82,9 @@ class TransformerMFE(nn.Module):
         return x.reshape(b, g * g, c * self.ph * self.pw)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        x, lead = _flatten_lead(x, 3)
+        x, lead = flatten_lead(x, 3)
         if tuple(x.shape[-2:]) != self.map_size or x.shape[-3] != self.in_channels:
             raise ValueError(f"expected (..., {self.in_channels}, {self.map_size}), got {tuple(x.shape)}")
         tokens = self.encoder(self.embed(self.patches(x)) + self.pos)
         out = tokens.mean(1) if self.pool == "mean" else tokens.flatten(1)
         return out.reshape(*lead, self.out_dim)
-
-
-class CNNEncoder(nn.Module):
-    """Small conv stack (DME-DRL-style baseline) with TransformerMFE's call signature.
-
-    ``len(channels)`` stride-2 3x3 convs (the first 5x5) with ReLU, adaptive average pooling to
-    ``pooled x pooled`` and a Linear to ``d_model`` (+ ReLU). Works for any map size >= 1.
-    """
-
-    def __init__(
-        self,
-        in_channels: int,
-        map_size: tuple[int, int] = (222, 222),
-        d_model: int = 512,
-        channels: tuple[int, ...] = (32, 64, 64, 64),
-        pooled: int = 4,
-        **_: object,
-    ):
-        super().__init__()
-        self.in_channels, self.map_size = in_channels, tuple(map_size)
-        layers: list[nn.Module] = []
-        c_in = in_channels
-        for i, c in enumerate(channels):
-            k = 5 if i == 0 else 3
-            layers += [nn.Conv2d(c_in, c, k, stride=2, padding=k // 2), nn.ReLU()]
-            c_in = c
-        layers += [nn.AdaptiveAvgPool2d(pooled), nn.Flatten(), nn.Linear(c_in * pooled * pooled, d_model)]
-        layers.append(nn.ReLU())
-        self.net = nn.Sequential(*layers)
-        self.out_dim = d_model
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        x, lead = _flatten_lead(x, 3)
-        return self.net(x).reshape(*lead, self.out_dim)
-
-
-ENCODERS = {"transformer": TransformerMFE, "cnn": CNNEncoder}
-
-
-def make_encoder(kind: str, in_channels: int, map_size=(222, 222), **kwargs) -> nn.Module:
-    """``kind`` in ``ENCODERS`` ("transformer": TBDE-Net's MFE, "cnn": baseline)."""
-    try:
-        cls = ENCODERS[kind]
-    except KeyError:
-        raise ValueError(f"unknown encoder {kind!r}; choose from {sorted(ENCODERS)}") from None
-    return cls(in_channels, map_size=tuple(map_size), **kwargs)

@@ -29,25 +29,23 @@ Targets are copies of the online parameters (``target_actor_network_params``,
 
 from __future__ import annotations
 
+import dataclasses
+from dataclasses import dataclass
+
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import InteractionType, TensorDictModule, TensorDictParams, set_interaction_type
+from tensordict.utils import NestedKey
 from torchrl.modules import set_recurrent_mode
 from torchrl.objectives import LossModule, ValueEstimators
 from torchrl.objectives.value import TD0Estimator, TDLambdaEstimator
 
-from tbde.modules.critic import VALUE_KEY as VALUE
-from tbde.modules.policy import ACTION_KEY as ACTION
-from tbde.modules.policy import AGENTS
-from tbde.modules.policy import LOGITS_KEY as LOGITS
-from tbde.modules.policy import MASK_KEY as MASK
+from tbde.envs import keys
+from tbde.objectives.config import MADDPGConfig
 
-ACTING = (AGENTS, "acting")
-REWARD = (AGENTS, "reward")
-DONE, TERMINATED = (AGENTS, "done"), (AGENTS, "terminated")
-STEPS = (AGENTS, "steps_to_next_obs")
-VALID = ("collector", "mask")
-SLICE_END = ("collector", "slice_end")
+# The estimator reads these from the small TensorDict ``_target`` builds (never from the batch).
+_EST_REWARD, _EST_DONE, _EST_TERMINATED = ("est", "reward"), ("est", "done"), ("est", "terminated")
+_EST_STEPS, _EST_VALUE = ("est", "steps_to_next_obs"), ("est", "value")
 
 
 def gumbel_softmax_st(
@@ -75,6 +73,26 @@ class MADDPGLoss(LossModule):
     ``loss_value`` (separate optimisers; the critic's gradient never reaches the actor).
     """
 
+    @dataclass
+    class _AcceptedKeys:
+        """The batch's keys (``loss.set_keys(name=key)`` to change one); defaults from `tbde.envs.keys`."""
+
+        action: NestedKey = keys.ACTION
+        action_mask: NestedKey = keys.ACTION_MASK
+        logits: NestedKey = keys.LOGITS
+        acting: NestedKey = keys.ACTING
+        reward: NestedKey = keys.REWARD
+        done: NestedKey = keys.DONE
+        terminated: NestedKey = keys.TERMINATED
+        truncated: NestedKey = keys.TRUNCATED
+        elapsed_s: NestedKey = keys.ELAPSED_S
+        state_action_value: NestedKey = keys.STATE_ACTION_VALUE
+        is_init: NestedKey = keys.IS_INIT
+        valid: NestedKey = keys.VALID
+        slice_end: NestedKey = keys.SLICE_END
+
+    tensor_keys: _AcceptedKeys
+    default_keys = _AcceptedKeys
     default_value_estimator = ValueEstimators.TD0
     actor_network: TensorDictModule
     value_network: TensorDictModule
@@ -83,40 +101,17 @@ class MADDPGLoss(LossModule):
     target_actor_network_params: TensorDictParams
     target_value_network_params: TensorDictParams
 
-    def __init__(
-        self,
-        actor,
-        critic,
-        *,
-        gamma: float = 0.95,
-        gumbel_tau: float = 1.0,
-        logit_reg: float = 1e-3,
-        discount: str = "step",
-        loss_function: str = "l2",
-        value_estimator: str = "td0",
-        lmbda: float = 0.9,
-    ):
+    def __init__(self, actor, critic, config: MADDPGConfig | None = None, **overrides):
         super().__init__()
-        if not 0.0 <= gamma <= 1.0:
-            raise ValueError(f"gamma must be in [0, 1], got {gamma}")
-        if gumbel_tau <= 0:
-            raise ValueError(f"gumbel_tau must be > 0, got {gumbel_tau}")
-        if logit_reg < 0:
-            raise ValueError(f"logit_reg must be >= 0, got {logit_reg}")
-        if discount not in ("step", "time"):
-            raise ValueError(f"discount must be 'step' or 'time', got {discount!r}")
-        if loss_function not in ("l2", "smooth_l1"):
-            raise ValueError(f"loss_function must be 'l2' or 'smooth_l1', got {loss_function!r}")
-        if value_estimator not in ("td0", "td_lambda"):
-            raise ValueError(f"value_estimator must be 'td0' or 'td_lambda', got {value_estimator!r}")
-        if not 0.0 <= lmbda <= 1.0:
-            raise ValueError(f"lmbda must be in [0, 1], got {lmbda}")
-        self.lmbda = float(lmbda)
-        self.gamma, self.gumbel_tau, self.logit_reg = float(gamma), float(gumbel_tau), float(logit_reg)
-        self.discount, self.loss_function = discount, loss_function
+        cfg = dataclasses.replace(config or MADDPGConfig(), **overrides)  # validated by MADDPGConfig
+        self.config = cfg
+        self.gamma, self.lmbda = float(cfg.gamma), float(cfg.lmbda)
+        self.reward_scale = float(cfg.reward_scale)
+        self.gumbel_tau, self.logit_reg = float(cfg.gumbel_tau), float(cfg.logit_reg)
+        self.discount, self.loss_function = cfg.discount, cfg.loss_function
         self.convert_to_functional(actor, "actor_network", create_target_params=True)
         self.convert_to_functional(critic, "value_network", create_target_params=True)
-        kind = ValueEstimators.TD0 if value_estimator == "td0" else ValueEstimators.TDLambda
+        kind = ValueEstimators.TD0 if cfg.value_estimator == "td0" else ValueEstimators.TDLambda
         self.make_value_estimator(kind, gamma=self.gamma)
 
     def make_value_estimator(self, value_type: ValueEstimators = None, **hyperparams):
@@ -131,20 +126,22 @@ class MADDPGLoss(LossModule):
             )
         else:
             raise NotImplementedError(f"MADDPGLoss supports TD0 and TDLambda targets, got {value_type}")
-        est.set_keys(value=VALUE, reward=REWARD, done=DONE, terminated=TERMINATED, steps_to_next_obs=STEPS)
+        est.set_keys(value=_EST_VALUE, reward=_EST_REWARD, done=_EST_DONE, terminated=_EST_TERMINATED,
+                     steps_to_next_obs=_EST_STEPS)
         self._value_estimator = est
         self.value_type = value_type
         return self
 
-    def _forward_value_estimator_keys(self, **kwargs) -> None:  # keys are fixed
-        pass
+    def _forward_value_estimator_keys(self, **kwargs) -> None:
+        pass  # the estimator reads the private TensorDict of ``_target``, whatever the batch's keys
 
     # ----------------------------------------------------------------- parts
     def _critic(self, td: TensorDictBase, actions: torch.Tensor, params) -> torch.Tensor:
-        sub = td.select(*[k for k in self.value_network.in_keys if k != ACTION], strict=True)
-        sub.set(ACTION, actions)
+        action_key = self.tensor_keys.action
+        sub = td.select(*[k for k in self.value_network.in_keys if k != action_key], strict=True)
+        sub.set(action_key, actions)
         with params.to_module(self.value_network):
-            return self.value_network(sub).get(VALUE)
+            return self.value_network(sub).get(self.tensor_keys.state_action_value)
 
     def _actor_logits(self, td: TensorDictBase, params, greedy: bool = False) -> TensorDictBase:
         """The actor over (B, T) in recurrent mode; ``greedy``: masked argmax actions (no sampling)."""
@@ -154,46 +151,56 @@ class MADDPGLoss(LossModule):
             return self.actor_network(sub)
 
     def _target(self, td: TensorDictBase) -> torch.Tensor:
-        """TD(0) target (B, T, n, 1) from the target actor and critic on the next observations."""
-        nxt = td.get("next").clone(False)
-        nxt.set("is_init", td.get("is_init"))  # each slice's next-sequence starts from its stored state
+        """TD target (B, T, n, 1) from the target actor and critic on the next observations.
+
+        Reads ``td`` only: the estimator gets its own TensorDict of per-agent reward, done,
+        terminated and (``discount="time"``) elapsed seconds."""
+        k = self.tensor_keys
+        nxt = td.get("next").select(*self.actor_network.in_keys, *self.value_network.in_keys, k.acting,
+                                    strict=False)
+        nxt.set(k.is_init, td.get(k.is_init))  # each slice's next-sequence starts from its stored state
         with torch.no_grad():
             out = self._actor_logits(nxt, self.target_actor_network_params, greedy=True)
-            a_next = torch.where(nxt.get(ACTING).squeeze(-1), out.get(ACTION), -1)
+            a_next = torch.where(nxt.get(k.acting).squeeze(-1), out.get(k.action), -1)
             next_q = self._critic(nxt, a_next, self.target_value_network_params)
-            done = td.get(("next", "done"))
+            done = td.get(("next", k.done))
             n = next_q.shape[-2]
             expand = (*done.shape[:-1], n, 1)
             # done: where a return stops (episode ends, and slice ends: the SliceSampler marks them
             # truncated); terminated: where bootstrapping stops.
-            done = done | td.get(("next", "truncated"), torch.zeros_like(done))
-            slice_end = td.get(SLICE_END, None)  # the SliceSampler's batch_time layout marks it here
+            done = done | td.get(("next", k.truncated), torch.zeros_like(done))
+            slice_end = td.get(k.slice_end, None)  # the SliceSampler's batch_time layout marks it here
             if slice_end is not None:
                 done = done | slice_end.reshape(done.shape)
-            td.set(("next", *DONE), done.unsqueeze(-2).expand(expand))
-            td.set(("next", *TERMINATED), td.get(("next", "terminated")).unsqueeze(-2).expand(expand))
+            reward = td.get(("next", k.reward))
+            if self.reward_scale != 1.0:
+                reward = reward * self.reward_scale
+            est = {
+                ("next", *_EST_REWARD): reward,
+                ("next", *_EST_DONE): done.unsqueeze(-2).expand(expand),
+                ("next", *_EST_TERMINATED): td.get(("next", k.terminated)).unsqueeze(-2).expand(expand),
+            }
             if self.discount == "time":
-                elapsed = td.get(("next", "elapsed_s"))
-                td.set(STEPS, elapsed.unsqueeze(-2).expand(expand))
-            elif STEPS in td.keys(include_nested=True):
-                td.del_(STEPS)
-            return self.value_estimator.value_estimate(td, next_value=next_q)
+                est[_EST_STEPS] = td.get(("next", k.elapsed_s)).unsqueeze(-2).expand(expand)
+            est_td = TensorDict(est, batch_size=td.batch_size, device=td.device)
+            return self.value_estimator.value_estimate(est_td, next_value=next_q)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
-        td = tensordict.clone(False)
+        td = tensordict
+        k = self.tensor_keys
         if td.batch_dims != 2:
             raise ValueError(f"MADDPGLoss expects (B, T) slices, got batch size {tuple(td.batch_size)}")
-        valid = td.get(VALID, None)
+        valid = td.get(k.valid, None)
         if valid is None:
             valid = torch.ones(td.batch_size, dtype=torch.bool, device=td.device)
-        acting = td.get(ACTING)  # (B, T, n, 1)
+        acting = td.get(k.acting)  # (B, T, n, 1)
         n = acting.shape[-2]
         w = valid.reshape(*valid.shape, 1, 1).expand(*valid.shape, n, 1).to(torch.float32)
         denom = w.sum().clamp_min(1.0)
 
-        # Critic: Q_i(s, a) on the stored joint action (non-acting robots left out) vs TD(0).
+        # Critic: Q_i(s, a) on the stored joint action (non-acting robots left out) vs the TD target.
         target = self._target(td)
-        a_taken = torch.where(acting.squeeze(-1), td.get(ACTION), -1)
+        a_taken = torch.where(acting.squeeze(-1), td.get(k.action), -1)
         q = self._critic(td, a_taken, self.value_network_params)
         err = q - target
         if self.loss_function == "l2":
@@ -204,7 +211,7 @@ class MADDPGLoss(LossModule):
 
         # Actor: straight-through Gumbel-softmax actions of the acting robots into the critics.
         out = self._actor_logits(td, self.actor_network_params, greedy=True)  # logits only: skip sampling
-        logits, mask = out.get(LOGITS), td.get(MASK)
+        logits, mask = out.get(k.logits), td.get(k.action_mask)
         relaxed = gumbel_softmax_st(logits, mask, self.gumbel_tau) * acting.to(logits.dtype)
         q_pi = self._critic(td, relaxed, self.value_network_params.detach())
         loss_actor = -(q_pi * w).sum() / denom

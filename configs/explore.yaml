@@ -1,0 +1,18 @@
+# tbde-explore: one exploration episode; metrics on stdout, final_map.png, metrics.json, progress.csv in out.
+# Schema: tbde.evaluation.config.ExploreConfig.
+#   tbde-explore                                             nearest frontier, 2 robots, a random 222x222 map
+#   tbde-explore method=assignment method.utility=cluster env.n_robots=3 env.comm_range_m=8
+#   tbde-explore map=floor.yaml out=runs/floor               a ROS map_server map (or a PNG/PGM image)
+#   tbde-explore method=tbde_net checkpoint=runs/train/<run>/checkpoints/best.pt map_size=64 env.sensor_range_m=3
+defaults:
+  - explore_schema
+  - env: default
+  - method: nearest_frontier
+  - _self_
+
+hydra:
+  run:
+    dir: ${out}
+  output_subdir: null
+  job:
+    chdir: false

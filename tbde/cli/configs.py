@@ -1,0 +1,40 @@
+"""Every schema registered in Hydra's ConfigStore: the roots of the three commands and the groups.
+
+``configs/*.yaml`` hold only the defaults lists, presets and named protocols; every other default
+is a dataclass field (``tbde-train --cfg job`` prints the composed config).
+"""
+
+from __future__ import annotations
+
+import pathlib
+
+from hydra.core.config_store import ConfigStore
+
+from tbde.evaluation.config import EvalConfig, ExploreConfig, ProtocolConfig
+from tbde.methods.config import METHODS, method_schema
+from tbde.modules.config import ModelConfig
+from tbde.objectives.config import MADDPGConfig
+from tbde.training.config import CollectorConfig, LoggerConfig, TrainConfig, TrainerConfig
+from tbde.world.config import WorldConfig
+
+CONFIG_DIR = str(pathlib.Path(__file__).resolve().parents[2] / "configs")
+
+
+def register() -> None:
+    cs = ConfigStore.instance()
+    cs.store(name="train_schema", node=TrainConfig)
+    cs.store(name="eval_schema", node=EvalConfig)
+    cs.store(name="explore_schema", node=ExploreConfig)
+    cs.store(group="env", name="default", node=WorldConfig)
+    cs.store(group="model", name="tbde", node=ModelConfig)
+    cs.store(group="algo", name="maddpg", node=MADDPGConfig)
+    cs.store(group="trainer", name="default", node=TrainerConfig)
+    cs.store(group="collector", name="default", node=CollectorConfig)
+    cs.store(group="logger", name="wandb", node=LoggerConfig)
+    cs.store(group="logger", name="csv", node=LoggerConfig(backend="csv", mode="disabled"))
+    cs.store(group="protocol", name="quick", node=ProtocolConfig)
+    for name in METHODS:
+        cs.store(group="method", name=name, node=method_schema(name))
+
+
+register()

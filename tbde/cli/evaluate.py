@@ -1,0 +1,66 @@
+"""`tbde-eval`: sweep methods x team sizes x comm ranges x maps x runs; write the paper's table and figures.
+
+Outputs in the run folder: results.csv (one row per episode), curves.csv (explored fraction
+over time), table.md (Table 2 layout, with the paper's figures and paired ratios to each of
+``baselines``), ratios.csv (every method against every baseline: the mean of per-episode ratios
+and the ratio of mean values with a bootstrap interval), fig7.png and fig8.png. Running again
+with the same out= resumes an interrupted sweep.
+"""
+
+from __future__ import annotations
+
+import pathlib
+import sys
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, OmegaConf
+
+from tbde.cli.configs import CONFIG_DIR
+from tbde.evaluation import Sweep, SweepError, folder_maps, random_maps, run_sweep, write_report
+from tbde.evaluation.config import EvalConfig
+from tbde.evaluation.report import check_baselines
+from tbde.evaluation.sweep import CURVE_COLUMNS, read_rows
+from tbde.methods.config import method_params
+
+
+def build_sweep(cfg: EvalConfig) -> Sweep:
+    maps = (random_maps(cfg.n_maps, cfg.map_seed, cfg.map_size) if cfg.maps == "random"
+            else folder_maps(cfg.maps))
+    methods, params = list(cfg.methods), {}
+    if cfg.method is not None:  # the method under study: its settings, and in the sweep
+        name, values = method_params(cfg.method)
+        params[name] = values
+        if name not in methods:
+            methods.append(name)
+    if cfg.checkpoint:
+        params.setdefault("tbde_net", {})["checkpoint"] = cfg.checkpoint
+    return Sweep(
+        methods=tuple(methods),
+        team_sizes=tuple(cfg.team_sizes),
+        comm_ranges_m=tuple(float(c) for c in cfg.comm_ranges_m),
+        maps=maps,
+        runs=cfg.runs,
+        world=cfg.env,
+        method_params=params,
+        start_seed_base=cfg.start_seed,
+    )
+
+
+@hydra.main(config_path=CONFIG_DIR, config_name="eval", version_base="1.3")
+def main(cfg: DictConfig) -> None:
+    try:
+        typed: EvalConfig = OmegaConf.to_object(cfg)
+        out = pathlib.Path(typed.out) if typed.out else pathlib.Path(HydraConfig.get().runtime.output_dir)
+        sweep = build_sweep(typed)
+        baselines = check_baselines(typed.baselines, sweep.methods)
+        rows = run_sweep(sweep, out, workers=typed.workers, progress=typed.progress)
+    except (SweepError, ValueError) as err:
+        print(f"tbde-eval: {err}", file=sys.stderr)
+        sys.exit(2)
+    files = write_report(rows, read_rows(out / "curves.csv", CURVE_COLUMNS), out, baselines)
+    print(f"{len(rows)} episodes in {out}: " + ", ".join(str(f) for f in [out / "results.csv", *files]))
+
+
+if __name__ == "__main__":
+    main()

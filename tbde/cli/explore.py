@@ -1,0 +1,68 @@
+"""`tbde-explore`: one exploration episode with any method (Hydra entry point, ``configs/explore.yaml``).
+
+Prints the episode's metrics as JSON and writes, under ``out``, the final map with every
+robot's path (final_map.png), the metrics (metrics.json) and the progress curve (progress.csv).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import pathlib
+import sys
+import time
+
+import hydra
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
+
+from tbde.cli.configs import CONFIG_DIR
+from tbde.evaluation.config import ExploreConfig
+from tbde.evaluation.render import render_episode, save_png
+from tbde.methods import make_method
+from tbde.methods.config import method_params
+from tbde.methods.episode import run_episode
+from tbde.world import ExplorationWorld, load_map, random_map
+
+
+def explore(cfg: ExploreConfig) -> dict:
+    """Run the episode and write its files; returns the metrics summary."""
+    name, params = method_params(cfg.method)
+    if cfg.checkpoint:
+        params["checkpoint"] = cfg.checkpoint
+    method = make_method(name, **params)
+    grid = (load_map(cfg.map, cfg.resolution) if cfg.map
+            else random_map(cfg.map_seed, size=cfg.map_size, **({} if cfg.resolution is None
+                                                                 else {"resolution": cfg.resolution})))
+    method.check_task(cfg.env.n_robots, grid.shape)
+    world = ExplorationWorld(grid, cfg.env, seed=cfg.seed)
+    t0 = time.perf_counter()
+    metrics = run_episode(world, method)
+    wall = time.perf_counter() - t0
+    out = pathlib.Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    save_png(render_episode(world), out / "final_map.png")
+    c = cfg.env
+    summary = {"map": grid.name, "method": name, "robots": c.n_robots,
+               "comm_range_m": None if math.isinf(c.comm_range_m) else c.comm_range_m,
+               "sensor_range_m": c.sensor_range_m, "pipeline": c.frontier_pipeline,
+               **metrics.summary(), "wall_s": round(wall, 3)}
+    (out / "metrics.json").write_text(json.dumps(summary, indent=2) + "\n")
+    np.savetxt(out / "progress.csv", np.stack([metrics.progress_t, metrics.progress_coverage], axis=1),
+               delimiter=",", header="time_s,explored_fraction", comments="", fmt="%.4f")
+    return summary
+
+
+@hydra.main(config_path=CONFIG_DIR, config_name="explore", version_base="1.3")
+def main(cfg: DictConfig) -> None:
+    try:
+        summary = explore(OmegaConf.to_object(cfg))
+    except ValueError as err:  # ConfigError, MapError, PlacementError, CheckpointError are ValueErrors
+        print(f"tbde-explore: {err}", file=sys.stderr)
+        sys.exit(2)
+    print(json.dumps(summary))
+    print(f"wrote {cfg.out}/final_map.png, metrics.json, progress.csv", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()

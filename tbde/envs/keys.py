@@ -1,0 +1,78 @@
+"""Every TensorDict key of the pipeline, defined once.
+
+The env writes them, the modules read and write them, the replay buffer packs them, the MADDPG
+loss takes them as defaults of its ``set_keys`` and the learned method builds its input with
+them (through `tbde.envs.observation`). Names of the flat observation arrays (Gymnasium,
+PettingZoo and `observe`) are the last element of the nested keys.
+"""
+
+from __future__ import annotations
+
+AGENTS = "agents"
+OBSERVATION = "observation"
+STATE = "state"
+
+# ---------------------------------------------------------------- what one robot knows
+#: Per-robot observation entries, under ("agents", "observation").
+AGENT_OBS = ("local_map", "cell", "teammate_cell", "teammate_goal", "teammate_age")
+#: With ``distances=True``: the planner's path length from the robot to each of its targets.
+AGENT_OBS_DISTANCES = ("target_distance",)
+LOCAL_MAP = (AGENTS, OBSERVATION, "local_map")
+CELL = (AGENTS, OBSERVATION, "cell")
+TEAMMATE_CELL = (AGENTS, OBSERVATION, "teammate_cell")
+TEAMMATE_GOAL = (AGENTS, OBSERVATION, "teammate_goal")
+TEAMMATE_AGE = (AGENTS, OBSERVATION, "teammate_age")
+TARGET_DISTANCE = (AGENTS, OBSERVATION, "target_distance")
+ACTION_MASK = (AGENTS, "action_mask")
+ACTING = (AGENTS, "acting")
+
+# ---------------------------------------------------------------- the server's view (critics only)
+STATE_ENTRIES = ("global_map", "cells", "goals")
+STATE_DISTANCES = ("goal_distance",)
+GLOBAL_MAP = (STATE, "global_map")
+STATE_CELLS = (STATE, "cells")
+STATE_GOALS = (STATE, "goals")
+GOAL_DISTANCE = (STATE, "goal_distance")
+
+# ---------------------------------------------------------------- action, reward, done
+ACTION = (AGENTS, "action")
+REWARD = (AGENTS, "reward")
+EPISODE_REWARD = (AGENTS, "episode_reward")
+REWARD_TERMS = "reward_terms"
+#: The world's reward terms (`StepResult.reward_terms`), in this order everywhere.
+REWARD_TERM_NAMES = ("explore", "repeat", "time", "decision", "complete")
+ELAPSED_S = "elapsed_s"
+METRICS = "metrics"
+#: Scalar episode metrics written into every step (running values; final ones at the end).
+METRIC_FLOAT_NAMES = ("time_s", "distance_m", "coverage", "overlap")
+METRIC_INT_NAMES = ("decisions",)
+DONE, TERMINATED, TRUNCATED = "done", "terminated", "truncated"
+IS_INIT = "is_init"
+
+# ---------------------------------------------------------------- written by the modules
+EMBEDDING = (AGENTS, "embedding")
+MEMORY = (AGENTS, "memory")
+LOGITS = (AGENTS, "logits")
+ACTION_LOG_PROB = (AGENTS, "action_log_prob")
+RECURRENT_H = (AGENTS, "recurrent_state_h")
+RECURRENT_C = (AGENTS, "recurrent_state_c")
+STATE_ACTION_VALUE = (AGENTS, "state_action_value")
+
+# ---------------------------------------------------------------- written by collectors and samplers
+AGENT_DONE = (AGENTS, "done")
+AGENT_TERMINATED = (AGENTS, "terminated")
+STEPS_TO_NEXT_OBS = (AGENTS, "steps_to_next_obs")
+VALID = ("collector", "mask")
+SLICE_END = ("collector", "slice_end")
+SEGMENT_END = ("collector", "segment_end")
+
+
+def agent_obs_keys(distances: bool = False) -> tuple[tuple[str, str, str], ...]:
+    """The nested keys of a robot's observation entries."""
+    names = AGENT_OBS + (AGENT_OBS_DISTANCES if distances else ())
+    return tuple((AGENTS, OBSERVATION, k) for k in names)
+
+
+def next_key(key) -> tuple:
+    """The same key under "next" (what the env returns after a step)."""
+    return ("next", *(key if isinstance(key, tuple) else (key,)))

@@ -1,0 +1,92 @@
+"""The one observation builder: what each robot knows, and the server's view for the critics.
+
+`observe(world)` reads an `ExplorationWorld` into fresh numpy arrays (Gymnasium, PettingZoo);
+`observation_tensordict(arrays)` arranges them under the keys of `tbde.envs.keys` (the TorchRL env
+and the learned method `tbde_net`), so the policy sees the same input in training and evaluation.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tbde.envs.keys import (
+    ACTING,
+    ACTION_MASK,
+    AGENT_OBS,
+    AGENT_OBS_DISTANCES,
+    AGENTS,
+    OBSERVATION,
+    STATE,
+    STATE_DISTANCES,
+    STATE_ENTRIES,
+)
+from tbde.world.world import ExplorationWorld
+
+#: Seconds reported for a teammate never heard from (the world says inf; specs stay finite).
+AGE_CAP_S = 1.0e4
+
+
+def observe(world: ExplorationWorld, distances: bool = False) -> dict[str, np.ndarray]:
+    """The env's observation arrays of `world` (key meanings: `tbde.envs.torchrl_env`); fresh copies.
+
+    Shared by the envs and by learned methods that drive an `ExplorationWorld` directly.
+    ``distances`` adds the planner's path lengths (cells): "target_distance" float32 (n, H*W), from
+    each acting robot to each of its targets (0 elsewhere and for non-acting robots), and
+    "goal_distance" float32 (n, 1), what each robot still has to travel to its goal (0: none).
+    """
+    n, h, w = world.n, world.h, world.w
+    cells = world.cells()
+    local = np.stack([world.local_map(i) for i in range(n)])
+    mates = [world.teammates(i) for i in range(n)]
+    mate_cell = np.stack([m["cell"] for m in mates]).astype(np.int64)
+    mate_goal = np.stack([m["goal"] for m in mates]).astype(np.int64)
+    mate_age = np.minimum(np.stack([m["age_s"] for m in mates]), AGE_CAP_S).astype(np.float32)
+    asking = world.asking
+    acting = np.zeros((n, 1), dtype=bool)
+    mask = np.zeros((n, h * w), dtype=bool)
+    dist = np.zeros((n, h * w), dtype=np.float32) if distances else None
+    for i in range(n):
+        if i in asking:
+            acting[i, 0] = True
+            targets = world.targets(i)
+            mask[i, targets.cells] = True
+            if distances:
+                dist[i, targets.cells] = targets.distances
+        else:  # placeholder: a masked distribution never sees an all-False row
+            mask[i, cells[i, 0] * w + cells[i, 1]] = True
+    extra = {}
+    if distances:
+        extra = {"target_distance": dist,
+                 "goal_distance": world.remaining_path().astype(np.float32).reshape(n, 1)}
+    return {**extra,
+        "local_map": local, "cell": cells.astype(np.int64), "teammate_cell": mate_cell,
+        "teammate_goal": mate_goal, "teammate_age": mate_age, "action_mask": mask, "acting": acting,
+        "global_map": np.array(world.global_map, dtype=np.uint8), "cells": cells.astype(np.int64),
+        "goals": world.goals().astype(np.int64),
+    }
+
+
+def observation_tensordict(arrays: dict[str, np.ndarray], device=None):
+    """The TensorDict of `observe`'s arrays: ("agents", "observation", ...), ("agents",
+    "action_mask"), ("agents", "acting") with batch (n,), and ("state", ...). Path lengths are
+    included when the arrays hold them (``observe(world, distances=True)``)."""
+    import torch
+    from tensordict import TensorDict
+
+    o = {k: torch.from_numpy(v).to(device) if device is not None else torch.from_numpy(v)
+         for k, v in arrays.items()}
+    n = o["acting"].shape[0]
+    distances = "target_distance" in o
+    agent_obs = AGENT_OBS + (AGENT_OBS_DISTANCES if distances else ())
+    state = STATE_ENTRIES + (STATE_DISTANCES if distances else ())
+    return TensorDict(
+        {
+            AGENTS: TensorDict(
+                {OBSERVATION: TensorDict({k: o[k] for k in agent_obs}, batch_size=(n,)),
+                 ACTION_MASK[-1]: o["action_mask"], ACTING[-1]: o["acting"]},
+                batch_size=(n,),
+            ),
+            STATE: TensorDict({k: o[k] for k in state}),
+        },
+        device=device,
+    )

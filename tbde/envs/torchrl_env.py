@@ -1,0 +1,214 @@
+"""ExplorationEnv: the TorchRL environment over ExplorationWorld.
+
+One env step is one decision step of the world (`ExplorationWorld.step`): every acting robot
+(one asking for a goal) picks a frontier target cell, then simulated time runs until some robot
+asks again or the episode ends. Batch size ``()``; the agent group ``"agents"`` has batch dim
+n = ``config.n_robots``. H x W is the map shape.
+
+Keys (compact: maps uint8, masks bool; ~0.25 MB per observation at 222 x 222 with 2 robots):
+
+- ("agents", "observation", "local_map"): uint8 (n, H, W), Bounded 0..200. Each robot's map in
+  the paper's encoding: unknown 0, obstacle 100, free 200.
+- ("agents", "observation", "cell"): int64 (n, 2). The robot's own (row, col).
+- ("agents", "observation", "teammate_cell" / "teammate_goal"): int64 (n, n, 2), Bounded -1..H-1 /
+  W-1. What robot i last heard of robot j's cell and goal (itself: now); -1 where never heard or
+  no goal.
+- ("agents", "observation", "teammate_age"): float32 (n, n), Bounded 0..1e4. Seconds since i heard
+  j; AGE_CAP_S = 1e4 where never (the world says inf; specs stay finite).
+- ("agents", "action_mask"): bool (n, H*W). Acting robot: True exactly on its frontier target
+  cells (``world.targets(i).cells``). Non-acting robot: a single True at its own cell, a
+  placeholder so that a masked distribution never sees an all-False row.
+- ("agents", "acting"): bool (n, 1). The robot must choose a goal now.
+- ("state", "global_map") uint8 (H, W), ("state", "cells") / ("state", "goals") int64 (n, 2): the
+  server's view, for centralized critics (goals -1 where none).
+- With ``distances=True`` (for models that take the planner's path lengths; see
+  `tbde.envs.core.observe`): ("agents", "observation", "target_distance") float32 (n, H*W), the
+  shortest-path length in cells from each acting robot to each of its targets (0 elsewhere and
+  for non-acting robots), and ("state", "goal_distance") float32 (n, 1), the path each robot still
+  has to travel to its goal (0: none).
+- ("agents", "action"): int64 (n,), Categorical(H*W, mask=...). A flat cell index r * W + c. The
+  spec's mask is kept equal to ("agents", "action_mask") after every reset and step.
+- ("agents", "reward"): float32 (n, 1). The team reward, repeated per agent.
+- ("reward_terms", name): float32 (1,) for explore, repeat, time, decision, complete; "elapsed_s"
+  float32 (1,), the simulated seconds of the step.
+- ("metrics", name): float32 (1,) time_s, distance_m, coverage, overlap and int64 (1,) decisions:
+  the running episode metrics, the final ones (`ExplorationWorld.metrics()`) at a done; overlap
+  is NaN until then (it costs a pass over every robot's map).
+- "done" / "terminated" / "truncated": bool (1,) at the root (the VMAS convention; collectors and
+  losses expand them to the agents).
+
+Actions of non-acting agents are ignored; an acting agent's cell outside its mask raises
+ValueError. The spec's mask follows the observation after every reset and step, so
+``env.rand_action()`` picks valid cells. Batched copies (ParallelEnv) and collectors' default
+``RandomPolicy`` clone the spec and do not see those updates: use `MaskedRandomPolicy`
+(`tbde.envs.random_policy`) or
+``TransformedEnv(ParallelEnv(...), ActionMask(("agents", "action"), ("agents", "action_mask")))``.
+
+Seeding: one numpy Generator draws every episode's map (from a list: uniformly; from a factory:
+its seed) and then the world seed (start cells); ``env.set_seed(s)`` reseeds it.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Bounded, Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from tbde.envs.core import ExplorationCore, MapSource
+from tbde.envs.keys import (
+    ACTION,
+    AGENTS,
+    METRIC_FLOAT_NAMES,
+    METRIC_INT_NAMES,
+    METRICS,
+    REWARD,
+    REWARD_TERM_NAMES,
+    REWARD_TERMS,
+)
+from tbde.envs.observation import AGE_CAP_S, observation_tensordict
+from tbde.world.cells import FREE
+from tbde.world.config import WorldConfig
+from tbde.world.world import ExplorationWorld
+
+
+class ExplorationEnv(EnvBase):
+    """Multi-robot frontier exploration as a TorchRL env (see the module docstring for keys).
+
+    `maps`: a GridMap, a list of GridMaps of one shape (each reset picks one uniformly at random
+    with the env's Generator), or a callable ``seed -> GridMap`` (called once with seed 0 to learn
+    the shape, then with a drawn seed at every reset). `config`: WorldConfig (default: its
+    defaults). `seed`: seeds the Generator (None: fresh entropy). `distances`: also emit the
+    planner's path lengths ("target_distance", "goal_distance").
+
+    ``env.world`` is the current episode's ExplorationWorld; ``env.world.metrics()`` stays
+    available after a done until the next reset.
+    """
+
+    def __init__(self, maps: MapSource, config: WorldConfig | None = None, seed: int | None = None,
+                 device="cpu", distances: bool = False):
+        super().__init__(device=device, batch_size=torch.Size([]))
+        self.core = ExplorationCore(maps, config, seed)
+        self.distances = bool(distances)
+        self.config = self.core.config
+        self.n_agents = n = self.core.n
+        h, w = self.core.h, self.core.w
+        self.map_shape = (h, w)
+        dev = self.device
+        hi = torch.tensor([h - 1, w - 1], dtype=torch.int64)
+
+        def cells(shape, low):
+            return Bounded(low=torch.full(shape, low, dtype=torch.int64), high=hi.expand(shape).clone(),
+                           shape=shape, dtype=torch.int64, device=dev)
+
+        def flag(shape):
+            return Categorical(2, shape=shape, dtype=torch.bool, device=dev)
+
+        def scalar(dtype=torch.float32):
+            return Unbounded(shape=(1,), dtype=dtype, device=dev)
+
+        self.full_observation_spec = Composite(
+            {
+                AGENTS: Composite(
+                    {
+                        "observation": Composite(
+                            {
+                                "local_map": Bounded(0, FREE, shape=(n, h, w), dtype=torch.uint8, device=dev),
+                                "cell": cells((n, 2), 0),
+                                "teammate_cell": cells((n, n, 2), -1),
+                                "teammate_goal": cells((n, n, 2), -1),
+                                "teammate_age": Bounded(0.0, AGE_CAP_S, shape=(n, n), dtype=torch.float32,
+                                                        device=dev),
+                            },
+                            shape=(n,), device=dev,
+                        ),
+                        "action_mask": flag((n, h * w)),
+                        "acting": flag((n, 1)),
+                    },
+                    shape=(n,), device=dev,
+                ),
+                "state": Composite(
+                    {
+                        "global_map": Bounded(0, FREE, shape=(h, w), dtype=torch.uint8, device=dev),
+                        "cells": cells((n, 2), 0),
+                        "goals": cells((n, 2), -1),
+                    },
+                    device=dev,
+                ),
+                REWARD_TERMS: Composite({k: scalar() for k in REWARD_TERM_NAMES}, device=dev),
+                "elapsed_s": scalar(),
+                METRICS: Composite(
+                    {**{k: scalar() for k in METRIC_FLOAT_NAMES},
+                     **{k: scalar(torch.int64) for k in METRIC_INT_NAMES}},
+                    device=dev,
+                ),
+            },
+            device=dev,
+        )
+        if self.distances:
+            agent_obs = self.full_observation_spec[AGENTS, "observation"]
+            agent_obs["target_distance"] = Unbounded(shape=(n, h * w), dtype=torch.float32, device=dev)
+            self.full_observation_spec["state", "goal_distance"] = Unbounded(
+                shape=(n, 1), dtype=torch.float32, device=dev)
+        self.full_action_spec = Composite(
+            {AGENTS: Composite({"action": Categorical(h * w, shape=(n,), dtype=torch.int64, device=dev)},
+                               shape=(n,), device=dev)},
+            device=dev,
+        )
+        self.full_reward_spec = Composite(
+            {AGENTS: Composite({"reward": Unbounded(shape=(n, 1), dtype=torch.float32, device=dev)},
+                               shape=(n,), device=dev)},
+            device=dev,
+        )
+        self.full_done_spec = Composite(
+            {"done": flag((1,)), "terminated": flag((1,)), "truncated": flag((1,))}, device=dev,
+        )
+
+    # ------------------------------------------------------------------ API
+    @property
+    def world(self) -> ExplorationWorld | None:
+        """The current episode's world (None before the first reset)."""
+        return self.core.world
+
+    def _set_seed(self, seed: int | None) -> None:
+        self.core.seed(seed)
+
+    def _observation(self) -> TensorDict:
+        td = observation_tensordict(self.core.observe(self.distances))
+        self.full_action_spec[ACTION].update_mask(td.get(("agents", "action_mask")))
+        _, metrics = self.core.metrics()
+        td[METRICS] = TensorDict({
+            **{k: torch.tensor([metrics[k]], dtype=torch.float32) for k in METRIC_FLOAT_NAMES},
+            **{k: torch.tensor([metrics[k]], dtype=torch.int64) for k in METRIC_INT_NAMES},
+        })
+        return td
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        self.core.reset()
+        td = self._observation()
+        td[REWARD_TERMS] = TensorDict({k: torch.zeros(1) for k in REWARD_TERM_NAMES})
+        td["elapsed_s"] = torch.zeros(1)
+        false = torch.zeros(1, dtype=torch.bool)
+        td.update({"done": false, "terminated": false.clone(), "truncated": false.clone()})
+        return td.to(self.device) if self.device != torch.device("cpu") else td
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        action = tensordict.get(ACTION)
+        result, _ = self.core.step(action.detach().to("cpu").numpy())
+        td = self._observation()
+        n = self.n_agents
+        td[REWARD] = torch.full((n, 1), result.reward, dtype=torch.float32)
+        td[REWARD_TERMS] = TensorDict(
+            {k: torch.tensor([result.reward_terms[k]], dtype=torch.float32) for k in REWARD_TERM_NAMES}
+        )
+        td["elapsed_s"] = torch.tensor([result.elapsed_s], dtype=torch.float32)
+        terminated, truncated = bool(result.terminated), bool(result.truncated)
+        td.update({
+            "done": torch.tensor([terminated or truncated]),
+            "terminated": torch.tensor([terminated]),
+            "truncated": torch.tensor([truncated]),
+        })
+        return td.to(self.device) if self.device != torch.device("cpu") else td
+
+
+__all__ = ["ExplorationEnv"]

@@ -1,0 +1,66 @@
+"""The schema of ``tbde-eval`` (``configs/eval.yaml``): what to sweep, on which maps, against what."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from tbde.world.config import WorldConfig, need
+
+
+@dataclass
+class ProtocolConfig:
+    """A named sweep (``protocol=quick`` / ``protocol=paper``); the top-level keys override it."""
+
+    methods: list[str] = field(default_factory=lambda: ["nearest_frontier", "random_frontier"])
+    team_sizes: list[int] = field(default_factory=lambda: [2, 3])
+    comm_ranges_m: list[float] = field(default_factory=lambda: [5.0])
+    n_maps: int = 5
+    runs: int = 2
+
+
+@dataclass
+class EvalConfig:
+    protocol: ProtocolConfig = field(default_factory=ProtocolConfig)
+    methods: list[str] = field(default_factory=list)
+    team_sizes: list[int] = field(default_factory=list)
+    comm_ranges_m: list[float] = field(default_factory=list)
+    maps: str = "random"  # random, or a folder of map files
+    n_maps: int = 5
+    runs: int = 2
+    map_seed: int = 1000000  # evaluation maps: seeds kept apart from training (0..999999)
+    map_size: int = 222
+    start_seed: int = 0  # base of the paired start seeds
+    # The method under study (``method=<name> method.<param>=...``): added to the sweep with these settings.
+    method: Any = None
+    baselines: list[str] = field(default_factory=lambda: ["nearest_frontier"])
+    checkpoint: str | None = None  # shortcut for method tbde_net's checkpoint
+    workers: int = 2  # processes
+    out: str | None = None  # None: Hydra's run folder; an existing folder resumes its sweep
+    progress: bool = True
+    env: WorldConfig = field(default_factory=WorldConfig)
+
+    def __post_init__(self):
+        need(self.n_maps >= 1, "n_maps", ">= 1", self.n_maps)
+        need(self.runs >= 1, "runs", ">= 1", self.runs)
+        need(self.map_size >= 16, "map_size", ">= 16", self.map_size)
+        need(self.workers >= 1, "workers", ">= 1", self.workers)
+
+
+@dataclass
+class ExploreConfig:
+    """The schema of ``tbde-explore`` (``configs/explore.yaml``): one episode, its picture and metrics."""
+
+    method: Any = None  # the method group (default nearest_frontier): ``method=<name> method.<param>=...``
+    map: str | None = None  # a map file (PNG/PGM image or ROS map_server YAML); None: a random map
+    map_seed: int = 0  # seed of the random map
+    map_size: int = 222  # side of the random map in cells
+    resolution: float | None = None  # m per cell for image maps (None: 0.1)
+    seed: int = 0  # seed of the start positions
+    checkpoint: str | None = None  # shortcut for method tbde_net's checkpoint
+    out: str = "runs/explore"
+    env: WorldConfig = field(default_factory=WorldConfig)
+
+    def __post_init__(self):
+        need(self.map_size >= 16, "map_size", ">= 16", self.map_size)
+        need(self.resolution is None or self.resolution > 0, "resolution", "> 0 or null", self.resolution)

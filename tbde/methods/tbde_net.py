@@ -1,0 +1,84 @@
+"""A trained TBDE-Net policy as an exploration method (``tbde_net``), driving an ExplorationWorld.
+
+It builds the env's observation of the team with the env's own builder
+(`tbde.envs.observation`), runs the actor once per decision step for every robot (as in
+training, so the LSTM state advances for all) and returns the goals of the asking robots: the
+masked argmax (the paper's test-time rule), or a sample with ``greedy=False``. Each robot's
+policy sees only its own view.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict.nn import InteractionType, set_interaction_type
+
+from tbde.envs.keys import ACTION, IS_INIT, RECURRENT_C, RECURRENT_H, next_key
+from tbde.envs.observation import observation_tensordict, observe
+from tbde.methods.base import Method
+from tbde.modules.memory import find_lstm
+from tbde.modules.policy import uses_distances
+from tbde.world.world import ExplorationWorld
+
+
+class PolicyMethod(Method):
+    """``PolicyMethod(checkpoint=path)`` (a tbde-train checkpoint), or ``PolicyMethod.from_policy(actor,
+    n_agents, map_shape)`` for a policy in memory (the trainer's periodic evaluation)."""
+
+    name = "tbde_net"
+
+    def __init__(self, checkpoint: str | None = None, greedy: bool = True, device: str = "cpu"):
+        if checkpoint is None:
+            raise ValueError("method tbde_net needs checkpoint=<path> (a tbde-train checkpoint)")
+        from tbde.modules.checkpoint import load_policy
+
+        policy, meta = load_policy(checkpoint, device)
+        self._setup(policy, int(meta["n_agents"]), tuple(meta["map_shape"]), greedy, device)
+
+    @classmethod
+    def from_policy(cls, policy, n_agents: int, map_shape: tuple[int, int], greedy: bool = True,
+                    device: str = "cpu") -> PolicyMethod:
+        self = cls.__new__(cls)
+        self._setup(policy, int(n_agents), tuple(map_shape), greedy, device)
+        return self
+
+    def _setup(self, policy, n_agents: int, map_shape: tuple[int, int], greedy: bool, device: str) -> None:
+        self.policy, self.n_agents, self.map_shape = policy, n_agents, map_shape
+        self.greedy, self.device = bool(greedy), torch.device(device)
+        lstm = find_lstm(policy)
+        self.hidden = None if lstm is None else lstm.lstm.lstm.hidden_size
+        self.distances = uses_distances(policy)  # the planner's path lengths as inputs
+        self._state = None
+        self._first = True
+
+    def check_task(self, team_size: int, map_shape: tuple[int, int]) -> None:
+        if team_size != self.n_agents:
+            raise ValueError(
+                f"tbde_net was trained for {self.n_agents} robots (one policy per robot); "
+                f"it cannot run a team of {team_size}"
+            )
+        if tuple(map_shape) != self.map_shape:
+            raise ValueError(f"tbde_net was built for {self.map_shape} maps; this map is {tuple(map_shape)}")
+
+    def reset(self, n_robots: int) -> None:
+        self.check_task(n_robots, self.map_shape)
+        self._first = True
+        if self.hidden is not None:
+            z = torch.zeros(n_robots, 1, self.hidden, device=self.device)
+            self._state = (z, z.clone())
+
+    def goals(self, world: ExplorationWorld) -> dict[int, int]:
+        if self._first:
+            self.check_task(world.n, (world.h, world.w))
+        td = observation_tensordict(observe(world, self.distances), device=self.device)
+        if self._state is not None:
+            td.set(RECURRENT_H, self._state[0])
+            td.set(RECURRENT_C, self._state[1])
+        td.set(IS_INIT, torch.tensor([self._first], device=self.device))
+        kind = InteractionType.DETERMINISTIC if self.greedy else InteractionType.RANDOM
+        with torch.no_grad(), set_interaction_type(kind):
+            out = self.policy(td)
+        if self._state is not None:
+            self._state = (out.get(next_key(RECURRENT_H)), out.get(next_key(RECURRENT_C)))
+        self._first = False
+        action = out.get(ACTION).cpu()
+        return {i: int(action[i]) for i in world.asking}

@@ -1,0 +1,131 @@
+"""The schema of ``tbde-train`` (``configs/train.yaml``): the trainer's settings and the run's parts.
+
+`TrainConfig` is the root: the world (``env``), the model, the algorithm and the trainer, each
+its own dataclass, so Hydra refuses a wrong key or type naming the field, and every default
+lives here or in the part's own schema. Ranges are checked in ``__post_init__``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from tbde.modules.config import ModelConfig
+from tbde.objectives.config import MADDPGConfig
+from tbde.world.config import WorldConfig, need, one_of
+
+LOGGER_BACKENDS = ("wandb", "csv")
+WANDB_MODES = ("offline", "online", "disabled")
+
+
+@dataclass
+class TrainerConfig:
+    """What the trainer does with the algorithm: replay, batches, updates, budget."""
+
+    episodes: int = 20000  # the paper converges within 20,000 episodes
+    max_minutes: float | None = None  # wall-clock budget: stop (with a final checkpoint) when it is spent
+    batch_size: int = 64  # transitions per update: batch_size / slice_len slices of slice_len steps
+    slice_len: int = 8  # LSTM sequences sampled by the SliceSampler
+    buffer_size: int = 10000  # Table 1
+    warmup_transitions: int = 512  # no update before the buffer holds this many
+    updates_per_batch: int = 4  # gradient steps per collected batch
+
+    def __post_init__(self):
+        need(self.episodes >= 1, "trainer.episodes", ">= 1", self.episodes)
+        need(self.max_minutes is None or (self.max_minutes > 0 and math.isfinite(self.max_minutes)),
+             "trainer.max_minutes", "> 0 or null", self.max_minutes)
+        need(self.batch_size >= 1, "trainer.batch_size", ">= 1", self.batch_size)
+        need(1 <= self.slice_len <= self.batch_size and self.batch_size % self.slice_len == 0,
+             "trainer.slice_len", f"a divisor of trainer.batch_size ({self.batch_size})", self.slice_len)
+        need(self.buffer_size >= self.batch_size, "trainer.buffer_size",
+             f">= trainer.batch_size ({self.batch_size})", self.buffer_size)
+        need(self.warmup_transitions >= 0, "trainer.warmup_transitions", ">= 0", self.warmup_transitions)
+        need(self.updates_per_batch >= 0, "trainer.updates_per_batch", ">= 0", self.updates_per_batch)
+
+
+@dataclass
+class CollectorConfig:
+    """TorchRL collectors: Collector (workers: 1) or MultiSyncCollector (workers > 1 processes)."""
+
+    frames_per_batch: int = 64  # decision steps per batch (over all workers)
+    workers: int = 1
+
+    def __post_init__(self):
+        need(self.frames_per_batch >= 1, "collector.frames_per_batch", ">= 1", self.frames_per_batch)
+        need(self.workers >= 1, "collector.workers", ">= 1", self.workers)
+        need(self.frames_per_batch % self.workers == 0, "collector.frames_per_batch",
+             f"a multiple of collector.workers ({self.workers})", self.frames_per_batch)
+
+
+@dataclass
+class LoggerConfig:
+    """CSV always (train.csv, eval.csv); wandb beside it, offline by default (``wandb sync`` later)."""
+
+    backend: str = "wandb"
+    mode: str = "offline"
+    project: str = "tbde"
+
+    def __post_init__(self):
+        one_of("logger.backend", self.backend, LOGGER_BACKENDS)
+        one_of("logger.mode", self.mode, WANDB_MODES)
+
+
+@dataclass
+class TrainMapsConfig:
+    count: int = 10  # the paper's 10 fixed training maps (section 5.1), random starts every episode
+    seed: int = 0  # maps random_map(seed .. seed + count - 1)
+
+    def __post_init__(self):
+        need(self.count >= 1, "train_maps.count", ">= 1", self.count)
+
+
+@dataclass
+class PeriodicEvalConfig:
+    """The greedy policy against nearest and random frontier on held-out maps, during training."""
+
+    every_episodes: int = 200  # 0: never
+    n_maps: int = 10
+    map_seed: int = 1000000  # held-out maps: seeds apart from training and from tbde-eval's defaults
+    start_seed: int = 0
+
+    def __post_init__(self):
+        need(self.every_episodes >= 0, "eval.every_episodes", ">= 0 (0: never)", self.every_episodes)
+        need(self.n_maps >= 1, "eval.n_maps", ">= 1", self.n_maps)
+
+
+@dataclass
+class CheckpointConfig:
+    every_episodes: int = 1000  # 0: only at the end
+    keep: int = 3  # periodic checkpoints kept (last.pt and best.pt are always kept)
+    replay_buffer: bool = False  # also store the replay buffer (exact resume; ~1.2 GB at the paper's size)
+
+    def __post_init__(self):
+        need(self.every_episodes >= 0, "checkpoint.every_episodes", ">= 0 (0: only at the end)",
+             self.every_episodes)
+        need(self.keep >= 1, "checkpoint.keep", ">= 1", self.keep)
+
+
+@dataclass
+class TrainConfig:
+    """Everything one ``tbde-train`` run reads."""
+
+    seed: int = 0
+    device: str = "auto"  # auto (cuda if available) | cpu | cuda | cuda:1
+    map_size: int = 222
+    resume: str | None = None  # a checkpoint to continue from
+    out: str | None = None  # None: Hydra's run folder
+    progress: bool = True
+    env: WorldConfig = field(default_factory=WorldConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    algo: MADDPGConfig = field(default_factory=MADDPGConfig)
+    trainer: TrainerConfig = field(default_factory=TrainerConfig)
+    collector: CollectorConfig = field(default_factory=CollectorConfig)
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
+    train_maps: TrainMapsConfig = field(default_factory=TrainMapsConfig)
+    eval: PeriodicEvalConfig = field(default_factory=PeriodicEvalConfig)
+    checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
+
+    def __post_init__(self):
+        need(self.map_size >= 16, "map_size", ">= 16", self.map_size)
+        need(self.device == "auto" or self.device == "cpu" or self.device.startswith("cuda"), "device",
+             "auto, cpu, cuda or cuda:<index>", self.device)

@@ -1,0 +1,54 @@
+"""The trainer's periodic evaluation: the greedy policy, nearest frontier and random frontier on
+held-out maps, with paired starts (the same map and start seed for every method)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tbde.methods import NearestFrontier, PolicyMethod, RandomFrontier
+from tbde.methods.episode import run_episode
+from tbde.world.config import WorldConfig
+from tbde.world.maps import GridMap
+from tbde.world.world import EpisodeMetrics, ExplorationWorld
+
+
+class HeldOutEvaluation:
+    """``evaluate(actor)`` -> mean time, distance, coverage of the greedy policy and the baselines.
+
+    The baselines' episodes never change, so they run once; ``baselines`` holds them (they go
+    into checkpoints so a resumed run does not redo them).
+    """
+
+    def __init__(self, maps: list[GridMap], world: WorldConfig, start_seed: int, n_agents: int,
+                 map_shape: tuple[int, int], device):
+        self.maps, self.world, self.start_seed = maps, world, start_seed
+        self.n_agents, self.map_shape, self.device = n_agents, map_shape, device
+        self.nearest: list[EpisodeMetrics] | None = None
+        self.random: list[EpisodeMetrics] | None = None
+
+    def _episode(self, method, k: int) -> EpisodeMetrics:
+        return run_episode(ExplorationWorld(self.maps[k], self.world), method, seed=self.start_seed + k)
+
+    def evaluate(self, actor) -> dict:
+        method = PolicyMethod.from_policy(actor, self.n_agents, self.map_shape, device=str(self.device))
+        if self.nearest is None:
+            self.nearest = [self._episode(NearestFrontier(), k) for k in range(len(self.maps))]
+        if self.random is None:
+            self.random = [self._episode(RandomFrontier(seed=k), k) for k in range(len(self.maps))]
+        was_training = actor.training
+        actor.eval()
+        try:
+            ours = [self._episode(method, k) for k in range(len(self.maps))]
+        finally:
+            actor.train(was_training)
+        t = float(np.mean([m.time_s for m in ours]))
+        nf = float(np.mean([m.time_s for m in self.nearest]))
+        return {
+            "time_s": t,
+            "nf_time_s": nf,
+            "rf_time_s": float(np.mean([m.time_s for m in self.random])),
+            "time_ratio": t / nf,
+            "distance_m": float(np.mean([m.distance_m for m in ours])),
+            "coverage": float(np.mean([m.coverage for m in ours])),
+            "completed": float(np.mean([m.completed for m in ours])),
+        }

@@ -1,0 +1,309 @@
+"""The training loop: TBDE-Net trained with MADDPG on the exploration env (paper 4.3).
+
+``Trainer.run`` reads top to bottom: a TorchRL collector plays episodes on the fixed training
+maps with the stochastic policy; each batch is extended into the compact trajectory replay
+buffer; ``trainer.updates_per_batch`` MADDPG updates follow, each with a ``SoftUpdate`` of the
+targets; every finished episode is logged; every ``eval.every_episodes`` the greedy policy
+explores the held-out maps against nearest and random frontier; every
+``checkpoint.every_episodes`` a checkpoint is written.
+
+Run folder: ``train.csv`` (one row per episode), ``eval.csv``, ``learning_curve.png``,
+``checkpoints/`` (``ep<N>.pt``, ``best.pt`` for the best evaluation, ``last.pt`` at the end),
+``config.yaml`` and ``wandb/`` (offline).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import pathlib
+import random
+import time
+from collections import deque
+
+import numpy as np
+import torch
+from omegaconf import OmegaConf
+from torchrl.collectors import MultiSyncCollector
+from torchrl.objectives import SoftUpdate
+
+from tbde.envs.keys import DONE, EPISODE_REWARD, METRICS, TERMINATED, next_key
+from tbde.modules.checkpoint import check_compatible, load_checkpoint, save_checkpoint
+from tbde.modules.factory import build_actor_critic
+from tbde.objectives import MADDPGLoss
+from tbde.training import checkpoints
+from tbde.training.collectors import EnvFactory, make_collector, worker_seed
+from tbde.training.config import TrainConfig
+from tbde.training.held_out import HeldOutEvaluation
+from tbde.training.learning_curve import plot_learning_curve
+from tbde.training.replay import make_replay_buffer, mark_segments
+from tbde.training.run_log import RunLog, read_csv
+from tbde.world.maps import random_map
+
+LOSS_COLUMNS = ("loss_actor", "loss_value", "q_mean")
+
+
+class TrainingError(RuntimeError):
+    """The run cannot go on (a non-finite loss)."""
+
+
+def resolve_device(name: str) -> torch.device:
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    dev = torch.device(name)
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"device {name!r} was asked for but CUDA is not available (use device=cpu or auto)")
+    return dev
+
+
+class Trainer:
+    """Everything a run holds; ``run()`` trains until ``trainer.episodes`` or ``trainer.max_minutes``."""
+
+    def __init__(self, cfg: TrainConfig, out: pathlib.Path):
+        self.cfg, self.out = cfg, out
+        self.device = resolve_device(cfg.device)
+        self.n = cfg.env.n_robots
+        self.map_shape = (cfg.map_size, cfg.map_size)
+        ckpt = None
+        if cfg.resume:
+            ckpt = load_checkpoint(cfg.resume)
+            check_compatible(ckpt, self.model_dict(), self.n, self.map_shape,
+                             source=f"checkpoint {cfg.resume}")
+        elif (out / "train.csv").exists() and read_csv(out / "train.csv"):
+            raise ValueError(
+                f"run folder {str(out)!r} already holds a run (train.csv); pass "
+                f"resume={out / 'checkpoints' / 'last.pt'} to continue it, or choose another out="
+            )
+        random.seed(cfg.seed)
+        torch.manual_seed(cfg.seed)
+
+        self.train_maps = [random_map(cfg.train_maps.seed + k, size=cfg.map_size)
+                           for k in range(cfg.train_maps.count)]
+        eval_maps = [random_map(cfg.eval.map_seed + k, size=cfg.map_size) for k in range(cfg.eval.n_maps)]
+        self.held_out = HeldOutEvaluation(eval_maps, cfg.env, cfg.eval.start_seed, self.n, self.map_shape,
+                                          self.device)
+        self.actor, self.critic = build_actor_critic(cfg.model, self.map_shape, self.n)
+        self.actor.to(self.device)
+        self.critic.to(self.device)
+        self.loss = MADDPGLoss(self.actor, self.critic, cfg.algo)
+        self.updater = SoftUpdate(self.loss, tau=cfg.algo.tau)
+        self.opt_actor = torch.optim.Adam(list(self.loss.actor_network_params.values(True, True)),
+                                          lr=cfg.algo.lr_actor)
+        self.opt_critic = torch.optim.Adam(list(self.loss.value_network_params.values(True, True)),
+                                           lr=cfg.algo.lr_critic)
+        t = cfg.trainer
+        self.replay = make_replay_buffer(t.buffer_size, t.batch_size, t.slice_len, self.map_shape,
+                                         seed=cfg.seed + 1)
+        self.replay_rng = getattr(self.replay, "_rng", None)  # the sampler's torch.Generator
+        self.counters = {"episodes": 0, "frames": 0, "updates": 0, "wall_s": 0.0}
+        self.best = {"time_s": math.inf, "episode": None}
+        self.env = None
+        self.env_rng_states = None
+        self.last_eval_episode = None
+        if ckpt is not None:
+            checkpoints.restore(self, ckpt, str(cfg.resume))
+        self.log = RunLog(out, cfg.logger, cfg, self.counters["episodes"] if ckpt is not None else None)
+        OmegaConf.save(OmegaConf.structured(cfg), out / "config.yaml")
+
+    def model_dict(self) -> dict:
+        return dataclasses.asdict(self.cfg.model)
+
+    # ------------------------------------------------------------------ the loop
+    def run(self) -> dict:
+        t = self.cfg.trainer
+        if self.counters["episodes"] >= t.episodes:
+            raise ValueError(f"the checkpoint already has {self.counters['episodes']} episodes; raise "
+                             "trainer.episodes= above it to train on")
+        collector = self.start_collector()
+        self.clock = _Clock(self.counters["wall_s"], t.max_minutes)
+        self.recent = {"return": deque(maxlen=20), "time_s": deque(maxlen=20)}
+        self.losses: dict = {}
+        bar = _progress(self.cfg.progress, t.episodes, self.counters["episodes"])
+        stop = "episodes"
+        if self.cfg.eval.every_episodes and self.counters["episodes"] == 0:
+            self.evaluate()  # the untrained greedy policy: the curve's starting point
+        try:
+            for batch in collector:
+                self.extend(batch)
+                if self.ready_to_update():
+                    self.update_many(collector)
+                for step in finished_episodes(batch):
+                    self.log_episode(step)
+                    self.periodic_work()
+                    _show(bar, self)
+                    if self.counters["episodes"] >= t.episodes:
+                        break
+                if self.counters["episodes"] >= t.episodes:
+                    break
+                if self.clock.spent():
+                    stop = "max_minutes"
+                    break
+        finally:
+            collector.shutdown()
+            if bar is not None:
+                bar.close()
+        return self.finish(stop)
+
+    # ------------------------------------------------------------------ its steps
+    def start_collector(self):
+        states = self.env_rng_states
+        factories = [
+            EnvFactory(self.train_maps, self.cfg.env, self.actor, self.n, worker_seed(self.cfg.seed, w),
+                       states[w] if states is not None and w < len(states) else None)
+            for w in range(self.cfg.collector.workers)
+        ]
+        collector, self.env = make_collector(self.cfg.collector, factories, self.actor, self.device)
+        return collector
+
+    def extend(self, batch) -> None:
+        self.counters["frames"] += batch.numel()
+        self.replay.extend(mark_segments(batch))
+
+    def ready_to_update(self) -> bool:
+        t = self.cfg.trainer
+        return len(self.replay) >= max(t.warmup_transitions, t.batch_size)
+
+    def update_many(self, collector) -> None:
+        for _ in range(self.cfg.trainer.updates_per_batch):
+            self.losses = self.update()
+        if isinstance(collector, MultiSyncCollector):
+            collector.update_policy_weights_()
+
+    def update(self) -> dict:
+        """One MADDPG update on a sampled batch of slices, then a soft update of the targets."""
+        out = self.loss(self.replay.sample().to(self.device))
+        la, lv = out["loss_actor"], out["loss_value"]
+        for name, value in (("loss_actor", la), ("loss_value", lv)):
+            if not torch.isfinite(value):
+                raise TrainingError(
+                    f"{name} is {value.item()} at update {self.counters['updates'] + 1} "
+                    f"(episode {self.counters['episodes']}); stopped. The last good checkpoint "
+                    f"is kept in {self.out / 'checkpoints'}"
+                )
+        # Both backward passes before either step: the actor's graph holds the critic's weights.
+        # loss_actor reaches only the actor (critic params detached), loss_value only the critic.
+        self.opt_critic.zero_grad(set_to_none=True)
+        self.opt_actor.zero_grad(set_to_none=True)
+        lv.backward()
+        la.backward()
+        self._clip(self.loss.value_network_params)
+        self._clip(self.loss.actor_network_params)
+        self.opt_critic.step()
+        self.opt_actor.step()
+        self.updater.step()
+        self.counters["updates"] += 1
+        return {k: float(v.detach()) for k, v in out.items()}
+
+    def _clip(self, params) -> None:
+        if self.cfg.algo.grad_clip is not None:
+            torch.nn.utils.clip_grad_norm_(list(params.values(True, True)), self.cfg.algo.grad_clip)
+
+    def log_episode(self, step) -> None:
+        """One train.csv row from the finished episode's last step."""
+        c = self.counters
+        c["episodes"] += 1
+        c["wall_s"] = self.clock.wall_s()
+        ret = float(step.get(EPISODE_REWARD)[0, 0])
+        m = step.get(METRICS)
+        row = {
+            "episode": c["episodes"], "frames": c["frames"], "updates": c["updates"],
+            "wall_s": round(c["wall_s"], 2), "return": round(ret, 4),
+            "time_s": float(m["time_s"]), "distance_m": float(m["distance_m"]),
+            "coverage": float(m["coverage"]), "decisions": int(m["decisions"]),
+            "completed": int(bool(step.get(TERMINATED))),
+            **{k: round(self.losses[k], 5) for k in LOSS_COLUMNS if k in self.losses},
+        }
+        self.log.write("train", row)
+        self.recent["return"].append(ret)
+        self.recent["time_s"].append(row["time_s"])
+
+    def periodic_work(self) -> None:
+        ep = self.counters["episodes"]
+        every_eval, every_ckpt = self.cfg.eval.every_episodes, self.cfg.checkpoint.every_episodes
+        if every_eval and ep % every_eval == 0:
+            self.evaluate()
+        if every_ckpt and ep % every_ckpt == 0:
+            self.save(f"ep{ep:07d}.pt")
+            checkpoints.prune(self.out / "checkpoints", self.cfg.checkpoint.keep)
+
+    def evaluate(self) -> None:
+        """The greedy policy on the held-out maps: an eval.csv row, best.pt when it is the best."""
+        res = self.held_out.evaluate(self.actor)
+        ep = self.last_eval_episode = self.counters["episodes"]
+        self.log.write("eval", {"episode": ep, "updates": self.counters["updates"],
+                                "wall_s": round(self.counters["wall_s"], 2),
+                                **{k: round(v, 4) for k, v in res.items()}})
+        if res["time_s"] < self.best["time_s"]:
+            self.best = {"time_s": res["time_s"], "episode": ep}
+            self.save("best.pt")
+        plot_learning_curve(self.out)
+
+    def save(self, name: str) -> pathlib.Path:
+        return save_checkpoint(self.out / "checkpoints" / name, checkpoints.payload(self))
+
+    def finish(self, stop: str) -> dict:
+        self.counters["wall_s"] = self.clock.wall_s()
+        if self.cfg.eval.every_episodes and self.last_eval_episode != self.counters["episodes"]:
+            self.evaluate()
+        last = self.save("last.pt")
+        plot_learning_curve(self.out)
+        return {"stop": stop, "checkpoint": str(last), **self.counters,
+                "best_eval_time_s": self.best["time_s"], "best_episode": self.best["episode"]}
+
+
+def finished_episodes(batch):
+    """The "next" entries of the batch's steps that end an episode, in order."""
+    flat = batch.reshape(-1)
+    done = batch.get(next_key(DONE)).reshape(-1)
+    for idx in torch.nonzero(done).reshape(-1).tolist():
+        yield flat[idx]["next"]
+
+
+class _Clock:
+    """Wall time of the run (continued across resumes) and the ``max_minutes`` budget of this process."""
+
+    def __init__(self, wall_s: float, max_minutes: float | None):
+        self.t0 = time.perf_counter() - float(wall_s)
+        self.started = time.perf_counter()
+        self.budget = None if max_minutes is None else max_minutes * 60.0
+
+    def wall_s(self) -> float:
+        return time.perf_counter() - self.t0
+
+    def spent(self) -> bool:
+        return self.budget is not None and time.perf_counter() - self.started > self.budget
+
+    def left_min(self) -> float | None:
+        if self.budget is None:
+            return None
+        return max(0.0, self.budget - (time.perf_counter() - self.started)) / 60
+
+
+def _progress(enabled: bool, total: int, initial: int):
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=initial, unit="ep", desc="tbde-train", dynamic_ncols=True)
+
+
+def _show(bar, trainer: Trainer) -> None:
+    if bar is None:
+        return
+    bar.update(1)
+    recent = trainer.recent
+    post = {"ret": f"{np.mean(recent['return']):.1f}", "time_s": f"{np.mean(recent['time_s']):.1f}",
+            "upd": trainer.counters["updates"]}
+    left = trainer.clock.left_min()
+    if left is not None:  # the ETA counts episodes; the budget may end the run first
+        post["budget_left"] = f"{left:.1f}min"
+    bar.set_postfix(post)
+
+
+def train(cfg: TrainConfig, out: pathlib.Path) -> dict:
+    out.mkdir(parents=True, exist_ok=True)
+    trainer = Trainer(cfg, out)
+    try:
+        return trainer.run()
+    finally:
+        trainer.log.close()

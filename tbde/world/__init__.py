@@ -1,0 +1,20 @@
+"""The exploration world: maps, LiDAR, planning, frontiers, dynamics and ExplorationWorld.
+
+numpy, OpenCV and numba only: nothing here imports torch, gymnasium or any policy.
+"""
+
+from tbde.world.config import ConfigError, RewardWeights, WorldConfig
+from tbde.world.maps import GridMap, MapError, load_map, random_map, save_map
+from tbde.world.world import (
+    EpisodeMetrics,
+    ExplorationWorld,
+    GoalError,
+    PlacementError,
+    RobotView,
+    StepResult,
+)
+
+__all__ = [
+    "ConfigError", "EpisodeMetrics", "ExplorationWorld", "GoalError", "GridMap", "MapError", "PlacementError",
+    "RewardWeights", "RobotView", "StepResult", "WorldConfig", "load_map", "random_map", "save_map",
+]

@@ -1,0 +1,142 @@
+"""Configuration of the exploration world, validated where it enters."""
+
+from __future__ import annotations
+
+import math
+import numbers
+from dataclasses import asdict, dataclass, field, fields
+
+from tbde.world.frontiers import PIPELINES
+
+MAX_ROBOTS = 8
+PAPER_AREA_M2 = 22.2 * 22.2
+PAPER_TIME_CAP_S = 300.0
+
+
+class ConfigError(ValueError):
+    """A configuration value out of its allowed range; the message names the field."""
+
+
+def need(ok: bool, field: str, allowed: str, value) -> None:
+    """Raise ConfigError "<field> must be <allowed>, got <value>" unless ``ok`` (every schema's check)."""
+    if not ok:
+        raise ConfigError(f"{field} must be {allowed}, got {value!r}")
+
+
+def one_of(field: str, value, choices) -> None:
+    need(value in choices, field, f"one of {list(choices)}", value)
+
+
+@dataclass
+class RewardWeights:
+    """Weights of the paper's reward terms (section 4.2); the reward is
+
+    new_area * m2_new - repeat_area * m2_repeat - time * seconds - decision * decisions
+    + completion * [the team finished].
+    """
+
+    new_area: float = 1.0
+    repeat_area: float = 1.0
+    time: float = 1.0
+    decision: float = 1.0
+    completion: float = 100.0
+
+    def __post_init__(self):
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not _is_number(value) or not math.isfinite(value):
+                raise ConfigError(f"reward.{f.name} must be a finite number, got {value!r}")
+
+
+@dataclass
+class WorldConfig:
+    """Everything about the world except the map. Distances in metres, times in seconds."""
+
+    n_robots: int = 2
+    # The paper states neither its LiDAR range, nor how starts are drawn, nor its exact completion
+    # rule. These defaults (12 m, a team deployed within 10 m, 99 % of the free space) put nearest
+    # frontier within 10 % of its Table 2 row for teams of 2, 3 and 4 at 5 m (see README).
+    sensor_range_m: float = 12.0
+    comm_range_m: float = 5.0  # math.inf: always in contact
+    speed_mps: float = 1.0
+    robot_radius_m: float = 0.15
+    # Starts: None draws each robot anywhere in the free region; a distance draws the team
+    # around one random cell, every robot within this many metres of it (deployed together).
+    start_spread_m: float | None = 10.0
+    dt_s: float = 0.1
+    # Simulated-time cap; None: 300 s for the paper's 22.2 m x 22.2 m maps, scaled with map area.
+    max_time_s: float | None = None
+    # Completion: the global map has no reachable frontier cluster left, or (when set) it knows
+    # this share of the free space reachable from the starts (the simulator's oracle).
+    completion_coverage: float | None = 0.99
+    frontier_pipeline: str = "robust"
+    min_frontier_size: int = 10  # cells; smaller clusters are ignored (shadows of corners)
+    reward: RewardWeights = field(default_factory=RewardWeights)
+
+    def __post_init__(self):
+        _check_int("n_robots", self.n_robots, 1, MAX_ROBOTS)
+        _check_positive("sensor_range_m", self.sensor_range_m)
+        _check_positive("speed_mps", self.speed_mps)
+        _check_positive("dt_s", self.dt_s)
+        if self.max_time_s is not None:
+            _check_positive("max_time_s", self.max_time_s)
+        if not _is_number(self.comm_range_m) or math.isnan(self.comm_range_m) or self.comm_range_m < 0:
+            raise ConfigError(f"comm_range_m must be >= 0 (inf for unlimited), got {self.comm_range_m!r}")
+        if not _is_number(self.robot_radius_m) or not (0 <= self.robot_radius_m < math.inf):
+            raise ConfigError(f"robot_radius_m must be finite and >= 0, got {self.robot_radius_m!r}")
+        if self.start_spread_m is not None:
+            _check_positive("start_spread_m", self.start_spread_m)
+        if self.completion_coverage is not None and not (
+            _is_number(self.completion_coverage) and 0 < self.completion_coverage <= 1
+        ):
+            raise ConfigError(
+                f"completion_coverage must be in (0, 1] or None, got {self.completion_coverage!r}"
+            )
+        if self.frontier_pipeline not in PIPELINES:
+            raise ConfigError(f"frontier_pipeline must be one of {PIPELINES}, got {self.frontier_pipeline!r}")
+        _check_int("min_frontier_size", self.min_frontier_size, 1, 10_000)
+        if isinstance(self.reward, dict):
+            object.__setattr__(self, "reward", RewardWeights(**self.reward))
+        elif not isinstance(self.reward, RewardWeights):
+            raise ConfigError(f"reward must be RewardWeights or a dict, got {type(self.reward).__name__}")
+
+    @classmethod
+    def from_dict(cls, values: dict) -> WorldConfig:
+        """Build from a plain mapping (a Hydra config section); unknown keys are an error."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ConfigError(f"unknown world config keys {unknown}; allowed: {sorted(known)}")
+        values = dict(values)
+        comm = values.get("comm_range_m")
+        if isinstance(comm, str) and comm.lower() in ("inf", "infinity"):
+            values["comm_range_m"] = math.inf
+        reward = values.get("reward")
+        if reward is not None and not isinstance(reward, RewardWeights):
+            allowed = {f.name for f in fields(RewardWeights)}
+            bad = sorted(set(reward) - allowed)
+            if bad:
+                raise ConfigError(f"unknown reward keys {bad}; allowed: {sorted(allowed)}")
+            values["reward"] = RewardWeights(**reward)
+        return cls(**values)
+
+    def time_cap_s(self, area_m2: float) -> float:
+        """The simulated-time cap for a map of `area_m2`."""
+        return self.max_time_s if self.max_time_s is not None else PAPER_TIME_CAP_S * area_m2 / PAPER_AREA_M2
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+def _check_positive(name: str, value) -> None:
+    if not _is_number(value) or not (0 < value < math.inf):
+        raise ConfigError(f"{name} must be a finite number > 0, got {value!r}")
+
+
+def _check_int(name: str, value, lo: int, hi: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not lo <= value <= hi:
+        raise ConfigError(f"{name} must be an integer in {lo}..{hi}, got {value!r}")

@@ -1,0 +1,467 @@
+"""Ground-truth occupancy maps: the `GridMap` container, the paper's random maps (paper section 5.1),
+and loading / saving of ROS ``map_server`` maps and plain map images.
+
+Only numpy and OpenCV are used. Ground truth is binary (obstacle / free); a robot's own partial map with
+its unknown cells lives elsewhere (see `tbde.world.cells`).
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+import os
+import pathlib
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Any
+
+import cv2
+import numpy as np
+import yaml
+
+__all__ = ["GridMap", "MapError", "default_n_obstacles", "load_map", "random_map", "save_map"]
+
+# Fractional bits for OpenCV drawing: coordinates are rounded to 1/16 cell and handed to OpenCV as
+# integers, so rasterisation is integer-exact and identical on every platform.
+_SHIFT = 4
+_ONE = 1 << _SHIFT
+
+_IMAGE_SUFFIXES_OUT = (".png", ".pgm")
+_YAML_SUFFIXES = (".yaml", ".yml")
+
+# ROS map_server defaults (also what save_map writes).
+_ROS_OCCUPIED_THRESH = 0.65
+_ROS_FREE_THRESH = 0.196
+
+
+class MapError(ValueError):
+    """Bad input to this module: the message names the field or file and what is allowed."""
+
+
+# --------------------------------------------------------------------------------------------------------
+# small validators
+# --------------------------------------------------------------------------------------------------------
+
+
+def _is_int(x: Any) -> bool:
+    return isinstance(x, numbers.Integral) and not isinstance(x, bool)
+
+
+def _is_real(x: Any) -> bool:
+    return isinstance(x, numbers.Real) and not isinstance(x, bool)
+
+
+def _check_resolution(value: Any, what: str) -> float:
+    if not _is_real(value) or not math.isfinite(float(value)) or float(value) <= 0:
+        raise MapError(f"{what} must be a finite number > 0 (metres per cell), got {value!r}")
+    return float(value)
+
+
+def _check_range(value: Any, what: str) -> tuple[float, float]:
+    try:
+        lo, hi = value
+    except (TypeError, ValueError):
+        raise MapError(f"{what} must be a pair (lo, hi) with 0 < lo <= hi, got {value!r}") from None
+    if not (_is_real(lo) and _is_real(hi) and math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= hi):
+        raise MapError(f"{what} must be a pair (lo, hi) of finite numbers with 0 < lo <= hi, got {value!r}")
+    return float(lo), float(hi)
+
+
+def _check_thresholds(occupied_thresh: Any, free_thresh: Any, where: str) -> tuple[float, float]:
+    for key, v in (("occupied_thresh", occupied_thresh), ("free_thresh", free_thresh)):
+        if not _is_real(v) or not 0.0 <= float(v) <= 1.0:
+            raise MapError(f"{key} must be a number in [0, 1], got {v!r} ({where})")
+    if float(free_thresh) >= float(occupied_thresh):
+        raise MapError(
+            f"free_thresh must be < occupied_thresh, got free_thresh={free_thresh!r} "
+            f"and occupied_thresh={occupied_thresh!r} ({where})"
+        )
+    return float(occupied_thresh), float(free_thresh)
+
+
+# --------------------------------------------------------------------------------------------------------
+# GridMap
+# --------------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class GridMap:
+    """A binary ground-truth occupancy grid.
+
+    `occupied[r, c]` is True where cell (row r, column c) is an obstacle. The array is copied on
+    construction and made read-only, so the ground truth cannot change under a running simulation.
+    `origin` is the ROS map origin (x, y, yaw) of the lower-left pixel, kept only for deployment.
+    """
+
+    occupied: np.ndarray
+    resolution: float = 0.1
+    name: str = "map"
+    origin: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        try:
+            arr = np.asarray(self.occupied)
+        except (TypeError, ValueError) as e:
+            raise MapError(f"GridMap.occupied must be a 2-D bool array: {e}") from None
+        if arr.dtype.kind not in "biu":
+            raise MapError(f"GridMap.occupied must have dtype bool or integer 0/1, got dtype {arr.dtype}")
+        if arr.ndim != 2:
+            raise MapError(f"GridMap.occupied must be a 2-D array, got shape {arr.shape}")
+        if min(arr.shape) < 3:
+            raise MapError(f"GridMap.occupied must be at least 3 x 3 cells, got shape {arr.shape}")
+        if arr.dtype.kind != "b" and (arr.min() < 0 or arr.max() > 1):
+            raise MapError(
+                f"GridMap.occupied integer values must be 0 or 1, got range [{arr.min()}, {arr.max()}]"
+            )
+        # Always copy: the caller keeps no writable alias of the ground truth.
+        occ = np.array(arr, dtype=bool, order="C", copy=True)
+        occ.setflags(write=False)
+
+        res = _check_resolution(self.resolution, "GridMap.resolution")
+        if not isinstance(self.name, str):
+            raise MapError(f"GridMap.name must be a str, got {type(self.name).__name__}")
+        try:
+            origin = tuple(float(v) for v in self.origin)
+        except (TypeError, ValueError):
+            raise MapError(f"GridMap.origin must be 3 numbers (x, y, yaw), got {self.origin!r}") from None
+        if len(origin) != 3 or not all(math.isfinite(v) for v in origin):
+            raise MapError(f"GridMap.origin must be 3 finite numbers (x, y, yaw), got {self.origin!r}")
+
+        object.__setattr__(self, "occupied", occ)
+        object.__setattr__(self, "resolution", res)
+        object.__setattr__(self, "origin", origin)
+        if self.n_free == 0:
+            raise MapError(f"map {self.name!r} has no free cell")
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(H, W) in cells."""
+        h, w = self.occupied.shape
+        return int(h), int(w)
+
+    @cached_property
+    def free(self) -> np.ndarray:
+        """Read-only bool (H, W), True = free (the complement of `occupied`)."""
+        f = ~self.occupied
+        f.setflags(write=False)
+        return f
+
+    @cached_property
+    def n_free(self) -> int:
+        """Number of free cells."""
+        return int(self.occupied.size - np.count_nonzero(self.occupied))
+
+    @property
+    def size_m(self) -> tuple[float, float]:
+        """(height, width) in metres."""
+        h, w = self.shape
+        return h * self.resolution, w * self.resolution
+
+    def __repr__(self) -> str:
+        h, w = self.shape
+        return (
+            f"GridMap(name={self.name!r}, shape=({h}, {w}), resolution={self.resolution}, "
+            f"n_free={self.n_free}, origin={self.origin})"
+        )
+
+
+# --------------------------------------------------------------------------------------------------------
+# random maps (paper section 5.1)
+# --------------------------------------------------------------------------------------------------------
+
+
+def default_n_obstacles(size: int) -> int:
+    """Obstacle count with the same density as the paper's 10 obstacles on 222 x 222 cells."""
+    return max(1, round(10 * (size / 222) ** 2))
+
+
+def random_map(
+    seed: int,
+    size: int = 222,
+    resolution: float = 0.1,
+    n_obstacles: int | None = None,
+    circle_radius: tuple[float, float] = (5, 15),
+    square_side: tuple[float, float] = (10, 30),
+) -> GridMap:
+    """A random map as in paper section 5.1.
+
+    A `size` x `size` empty area, a 1-cell wall along the perimeter, and `n_obstacles` obstacles spread
+    evenly but at random: the inner area is split into k x k strata (k = ceil(sqrt(n))), n distinct
+    strata are picked, and each obstacle's centre is uniform inside its stratum. Each obstacle is, with
+    probability 1/2, a circle of radius ~ U(circle_radius) cells or a square of side ~ U(square_side)
+    cells rotated by ~ U[0, 90) degrees. Obstacles may overlap. Sizes are in cells.
+
+    Deterministic: only `np.random.default_rng(seed)` is used and drawing is integer-exact, so the same
+    arguments give a bit-identical map. Free space is not guaranteed to be connected; if obstacles cover
+    every cell (possible only on very small maps, e.g. ~18 % of seeds at size 16) MapError is raised.
+    """
+    if not _is_int(seed) or seed < 0:
+        raise MapError(f"seed must be a non-negative int, got {seed!r}")
+    if not _is_int(size) or size < 16:
+        raise MapError(f"size must be an int >= 16 (cells per side), got {size!r}")
+    size = int(size)
+    res = _check_resolution(resolution, "resolution")
+    if n_obstacles is None:
+        n = default_n_obstacles(size)
+    elif not _is_int(n_obstacles) or n_obstacles < 0:
+        raise MapError(f"n_obstacles must be an int >= 0 or None, got {n_obstacles!r}")
+    else:
+        n = int(n_obstacles)
+    r_lo, r_hi = _check_range(circle_radius, "circle_radius")
+    s_lo, s_hi = _check_range(square_side, "square_side")
+
+    img = np.zeros((size, size), dtype=np.uint8)
+    if n > 0:
+        rng = np.random.default_rng(seed)
+        k = math.ceil(math.sqrt(n))
+        # Every quantity is drawn for every obstacle, so the stream layout never depends on the types.
+        strata = rng.choice(k * k, size=n, replace=False)
+        jitter = rng.random((n, 2))
+        is_circle = rng.random(n) < 0.5
+        radii = rng.uniform(r_lo, r_hi, n)
+        sides = rng.uniform(s_lo, s_hi, n)
+        angles = rng.uniform(0.0, 90.0, n)
+
+        # Inner area is [1, size-1) in cell-edge coordinates; OpenCV puts pixel centres at integers,
+        # hence the -0.5.
+        stride = (size - 2) / k
+        rows, cols = np.divmod(strata, k)
+        cx = 1.0 + (cols + jitter[:, 0]) * stride - 0.5
+        cy = 1.0 + (rows + jitter[:, 1]) * stride - 0.5
+        cx_fx = np.rint(cx * _ONE).astype(np.int64)
+        cy_fx = np.rint(cy * _ONE).astype(np.int64)
+        r_fx = np.rint(radii * _ONE).astype(np.int64)
+
+        for i in range(n):
+            if is_circle[i]:
+                cv2.circle(img, (int(cx_fx[i]), int(cy_fx[i])), int(r_fx[i]), 1, -1, cv2.LINE_8, _SHIFT)
+            else:
+                box = cv2.boxPoints(((float(cx[i]), float(cy[i])), (float(sides[i]),) * 2, float(angles[i])))
+                pts = np.rint(box.astype(np.float64) * _ONE).astype(np.int32)
+                # One polygon per call: fillPoly with several polygons uses even-odd filling and would
+                # punch holes where squares overlap.
+                cv2.fillPoly(img, [pts], 1, cv2.LINE_8, _SHIFT)
+
+    img[0, :] = img[-1, :] = img[:, 0] = img[:, -1] = 1
+    if img.all():
+        # Obstacle sizes are in cells, so on very small maps they can bury the whole interior.
+        raise MapError(
+            f"random_map(seed={seed}, size={size}, n_obstacles={n}): obstacles cover every cell; "
+            "use a larger size or fewer / smaller obstacles (circle_radius, square_side)"
+        )
+    return GridMap(img.view(bool), resolution=res, name=f"random-{size}-seed{seed}")
+
+
+# --------------------------------------------------------------------------------------------------------
+# loading and saving
+# --------------------------------------------------------------------------------------------------------
+
+
+def load_map(
+    path: str | os.PathLike,
+    resolution: float | None = None,
+    *,
+    occupied_thresh: float = _ROS_OCCUPIED_THRESH,
+    free_thresh: float = _ROS_FREE_THRESH,
+    negate: bool = False,
+) -> GridMap:
+    """Load a ground-truth map from a ROS ``map_server`` yaml or from an image.
+
+    ``.yaml`` / ``.yml``: a ROS map description (image, resolution, origin, negate, occupied_thresh,
+    free_thresh, optional mode "trinary" or "scale"); its values win over the keyword arguments, except
+    that a `resolution` argument that disagrees with the yaml is an error.
+
+    Any other extension is read as an image (resolution defaults to 0.1 m). Colour is converted to
+    grayscale (OpenCV luminance weights), 16-bit is scaled to 8-bit, and fully transparent pixels are
+    unknown. Pixels are classified as in map_server: p = (255 - x) / 255 (x / 255 with negate);
+    occupied if p > occupied_thresh, free if p < free_thresh, unknown otherwise.
+
+    Ground truth is binary: unknown cells become obstacles, since a robot can never explore them. Hence
+    only `free_thresh` changes the result; `occupied_thresh` is still validated.
+
+    The map is named after the file stem. Every bad input raises MapError naming the file.
+    """
+    p = pathlib.Path(os.fspath(path))
+    if not p.exists():
+        raise MapError(f"map file not found: {p}")
+    if not p.is_file():
+        raise MapError(f"map path is not a file: {p}")
+    if resolution is not None:
+        resolution = _check_resolution(resolution, f"resolution argument for {p}")
+
+    if p.suffix.lower() in _YAML_SUFFIXES:
+        return _load_yaml(p, resolution)
+
+    occ_t, free_t = _check_thresholds(occupied_thresh, free_thresh, f"arguments for {p}")
+    return _load_image(
+        p,
+        resolution=0.1 if resolution is None else resolution,
+        occupied_thresh=occ_t,
+        free_thresh=free_t,
+        negate=bool(negate),
+        name=p.stem,
+        origin=(0.0, 0.0, 0.0),
+        where=str(p),
+    )
+
+
+def _load_yaml(p: pathlib.Path, resolution: float | None) -> GridMap:
+    try:
+        doc = yaml.safe_load(p.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as e:
+        raise MapError(f"cannot parse map yaml {p}: {e}") from None
+    if not isinstance(doc, dict):
+        raise MapError(f"map yaml {p} must be a mapping of keys, got {type(doc).__name__}")
+
+    for key in ("image", "resolution", "origin", "negate", "occupied_thresh", "free_thresh"):
+        if key not in doc:
+            raise MapError(f"map yaml {p} is missing required key '{key}'")
+
+    image = doc["image"]
+    if not isinstance(image, str) or not image:
+        raise MapError(f"key 'image' in {p} must be a non-empty path string, got {image!r}")
+    res = _check_resolution(doc["resolution"], f"key 'resolution' in {p}")
+    if resolution is not None and not math.isclose(resolution, res, rel_tol=1e-9, abs_tol=0.0):
+        raise MapError(f"resolution argument {resolution} disagrees with key 'resolution' = {res} in {p}")
+
+    origin = doc["origin"]
+    if (
+        not isinstance(origin, list | tuple)
+        or len(origin) != 3
+        or not all(_is_real(v) and math.isfinite(v) for v in origin)
+    ):
+        raise MapError(f"key 'origin' in {p} must be a list of 3 finite numbers [x, y, yaw], got {origin!r}")
+
+    negate = doc["negate"]
+    if negate not in (0, 1) or not isinstance(negate, int):  # bool is an int, so true/false pass too
+        raise MapError(f"key 'negate' in {p} must be 0 or 1, got {negate!r}")
+
+    occ_t, free_t = _check_thresholds(doc["occupied_thresh"], doc["free_thresh"], f"keys in {p}")
+
+    mode = doc.get("mode", "trinary")
+    if mode not in ("trinary", "scale"):
+        raise MapError(
+            f"key 'mode' in {p} must be 'trinary' or 'scale' (both thresholded alike), got {mode!r}"
+        )
+
+    img_path = pathlib.Path(image)
+    if not img_path.is_absolute():
+        img_path = p.parent / img_path
+    if not img_path.is_file():
+        raise MapError(f"image file not found: {img_path} (key 'image' in {p})")
+    return _load_image(
+        img_path,
+        resolution=res,
+        occupied_thresh=occ_t,
+        free_thresh=free_t,
+        negate=bool(negate),
+        name=p.stem,
+        origin=(float(origin[0]), float(origin[1]), float(origin[2])),
+        where=f"{img_path} (key 'image' in {p})",
+    )
+
+
+def _to_gray8(img: np.ndarray, where: str) -> tuple[np.ndarray, np.ndarray | None]:
+    """8-bit grayscale image and, if present, an 8-bit alpha channel."""
+    if img.dtype == np.uint16:
+        # Round to nearest: exact inverse of the usual 8 -> 16 bit expansion x * 257.
+        img = ((img.astype(np.uint32) + 128) // 257).astype(np.uint8)
+    elif img.dtype != np.uint8:
+        raise MapError(f"unsupported pixel type {img.dtype} in {where}; allowed: 8- or 16-bit unsigned")
+
+    if img.ndim == 2:
+        return img, None
+    if img.ndim == 3:
+        c = img.shape[2]
+        if c == 1:
+            return img[:, :, 0], None
+        if c == 2:  # gray + alpha
+            return np.ascontiguousarray(img[:, :, 0]), np.ascontiguousarray(img[:, :, 1])
+        if c == 3:
+            return cv2.cvtColor(img, cv2.COLOR_BGR2GRAY), None
+        if c == 4:
+            return cv2.cvtColor(img, cv2.COLOR_BGRA2GRAY), np.ascontiguousarray(img[:, :, 3])
+    raise MapError(f"unsupported image layout {img.shape} in {where}; allowed: gray, BGR or BGRA")
+
+
+def _free_lut(free_thresh: float, negate: bool) -> np.ndarray:
+    """bool[256]: which 8-bit gray levels map_server calls free (same float formula, per level)."""
+    x = np.arange(256, dtype=np.float64)
+    p = x / 255.0 if negate else (255.0 - x) / 255.0
+    return p < free_thresh
+
+
+def _load_image(
+    p: pathlib.Path,
+    *,
+    resolution: float,
+    occupied_thresh: float,
+    free_thresh: float,
+    negate: bool,
+    name: str,
+    origin: tuple[float, float, float],
+    where: str,
+) -> GridMap:
+    del occupied_thresh  # occupied and unknown are both obstacles in the binary ground truth
+    if p.stat().st_size == 0:
+        raise MapError(f"image file is empty: {where}")
+    try:
+        img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+    except cv2.error as e:
+        raise MapError(f"not a readable image: {where}: {e}") from None
+    if img is None:
+        raise MapError(f"not a readable image: {where}")
+    if img.size == 0:
+        raise MapError(f"image is empty: {where}")
+
+    gray, alpha = _to_gray8(img, where)
+    free = _free_lut(free_thresh, negate)[gray]
+    if alpha is not None:
+        free &= alpha != 0  # fully transparent -> unknown -> obstacle
+    try:
+        return GridMap(~free, resolution=resolution, name=name, origin=origin)
+    except MapError as e:
+        raise MapError(f"{where}: {e}") from None
+
+
+def save_map(grid: GridMap, path: str | os.PathLike) -> pathlib.Path:
+    """Write `grid` as an image (free 255, obstacle 0) and return the path to pass to `load_map`.
+
+    ``.png`` / ``.pgm``: the image only (resolution and origin are not stored). ``.yaml`` / ``.yml``: the
+    image as a PNG beside it (same stem) plus a ROS map_server yaml, so that `load_map(save_map(g, p))`
+    gives back the same cells, resolution and origin exactly (the name becomes the file stem).
+    """
+    if not isinstance(grid, GridMap):
+        raise MapError(f"save_map needs a GridMap, got {type(grid).__name__}")
+    p = pathlib.Path(os.fspath(path))
+    suffix = p.suffix.lower()
+    allowed = _IMAGE_SUFFIXES_OUT + _YAML_SUFFIXES
+    if suffix not in allowed:
+        raise MapError(f"cannot save map to {p}: extension must be one of {', '.join(allowed)}")
+    if not p.parent.is_dir():
+        raise MapError(f"cannot save map to {p}: folder {p.parent} does not exist")
+
+    img_path = p.with_suffix(".png") if suffix in _YAML_SUFFIXES else p
+    img = np.where(grid.occupied, np.uint8(0), np.uint8(255))
+    try:
+        ok = cv2.imwrite(str(img_path), img)
+    except cv2.error as e:
+        raise MapError(f"cannot write image {img_path}: {e}") from None
+    if not ok:
+        raise MapError(f"cannot write image {img_path}")
+    if suffix not in _YAML_SUFFIXES:
+        return p
+
+    doc = {
+        "image": img_path.name,  # relative to the yaml's folder, so the pair can be moved together
+        "resolution": float(grid.resolution),
+        "origin": [float(v) for v in grid.origin],
+        "negate": 0,
+        "occupied_thresh": _ROS_OCCUPIED_THRESH,
+        "free_thresh": _ROS_FREE_THRESH,
+    }
+    try:
+        p.write_text(yaml.safe_dump(doc, sort_keys=False), encoding="utf-8")
+    except OSError as e:
+        raise MapError(f"cannot write map yaml {p}: {e}") from None
+    return p

@@ -1,0 +1,262 @@
+"""Exact 8-connected shortest paths on a robot's known map, compiled with numba.
+
+Straight steps cost 1 cell, diagonal steps sqrt(2); a diagonal step is forbidden when both
+cells beside it are blocked (no squeezing between two obstacles). The search is Dijkstra with a
+bucket queue of width 1 (Dial's algorithm): every edge costs at least 1, so cells in the same
+bucket cannot improve one another and may be settled in any order. That is exact and avoids a
+heap. One search from the robot gives the distance to every candidate frontier at once.
+
+Traversability (`traversable_mask`): known free and farther than the robot radius from every
+known obstacle; unknown cells are blocked.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import cv2
+import numpy as np
+from numba import njit
+
+from tbde.world.cells import FREE, OBSTACLE
+
+SQRT2 = math.sqrt(2.0)
+# Neighbour order: 4 straight steps, then 4 diagonals.
+_DR = np.array([-1, 1, 0, 0, -1, -1, 1, 1], dtype=np.int64)
+_DC = np.array([0, 0, -1, 1, -1, 1, -1, 1], dtype=np.int64)
+
+
+def disk_offsets(radius_cells: float) -> np.ndarray:
+    """int32 (D, 2) offsets of the cells whose centres lie within `radius_cells` of the origin."""
+    r = int(np.floor(radius_cells))
+    dr, dc = np.mgrid[-r : r + 1, -r : r + 1]
+    inside = dr * dr + dc * dc <= radius_cells * radius_cells
+    return np.stack([dr[inside], dc[inside]], axis=1).astype(np.int32)
+
+
+def disk_kernel(radius_cells: float) -> np.ndarray:
+    """uint8 structuring element of the same disk, for cv2.dilate."""
+    r = int(np.floor(radius_cells))
+    kernel = np.zeros((2 * r + 1, 2 * r + 1), dtype=np.uint8)
+    off = disk_offsets(radius_cells)
+    kernel[off[:, 0] + r, off[:, 1] + r] = 1
+    return kernel
+
+
+def traversable_mask(known: np.ndarray, clearance: np.ndarray) -> np.ndarray:
+    """uint8 (H, W): 1 where a robot centre may be, given a map in the paper's encoding.
+
+    `clearance` is `disk_kernel(robot_radius_cells)`: cells that close to a known obstacle are blocked.
+    """
+    obstacles = (known == OBSTACLE).view(np.uint8)
+    near = cv2.dilate(obstacles, clearance) if clearance.size > 1 else obstacles
+    return ((known == FREE) & (near == 0)).view(np.uint8)
+
+
+@njit(cache=True, nogil=True)
+def shortest_paths(
+    traversable: np.ndarray,  # uint8 (H, W)
+    sources: np.ndarray,  # int64 (S,): flat indices; always allowed even if not traversable
+    stop: np.ndarray,  # uint8 (H*W,): stop after the distance level where one of these settles
+    dist: np.ndarray,  # float64 (H*W,) out: path length in cells (exact where done), inf if unseen
+    parent: np.ndarray,  # int64 (H*W,) out: previous cell on a shortest path, -1 at sources
+    buckets: np.ndarray,  # int32 (3, cap) scratch, cap >= 8 * H * W + S
+    done: np.ndarray,  # uint8 (H*W,) out: 1 on settled cells
+) -> bool:
+    """Single- or multi-source Dijkstra; True when it settled everything reachable.
+
+    Stopping early finishes the current level (all cells with the same floor(distance)), so
+    every cell tied with the first stop cell is settled too.
+    """
+    h, w = traversable.shape
+    trav = traversable.ravel()
+    dist[:] = np.inf
+    parent[:] = -1
+    done[:] = 0
+    # Each bucket is a FIFO queue (wavefront order keeps memory access local). Every push
+    # strictly lowers dist[v] after a neighbour settles, so there are <= 8 per cell in all.
+    tails = np.zeros(3, dtype=np.int64)
+    # Flat neighbour offsets; for diagonal k, side_a/side_b are the two cells beside the step.
+    offs = np.array([-w, w, -1, 1, -w - 1, -w + 1, w - 1, w + 1])
+    side_a = np.array([0, 0, 0, 0, -w, -w, w, w])
+    side_b = np.array([0, 0, 0, 0, -1, 1, -1, 1])
+    for s in sources:
+        dist[s] = 0.0
+        buckets[0, tails[0]] = s
+        tails[0] += 1
+    level = 0
+    empty_levels = 0
+    stopping = False
+    while empty_levels < 3:
+        b = level % 3
+        if tails[b] == 0:
+            empty_levels += 1
+            level += 1
+            continue
+        empty_levels = 0
+        # Drain this bucket; pushes from it land in the next two buckets only.
+        head = 0
+        while head < tails[b]:
+            u = buckets[b, head]
+            head += 1
+            du = dist[u]
+            if done[u] or int(du) != level:
+                continue  # stale entry: u was improved, or settled from another copy
+            done[u] = 1
+            stopping |= stop[u] != 0
+            ur = u // w
+            uc = u - ur * w
+            interior = 0 < ur < h - 1 and 0 < uc < w - 1
+            for k in range(8):
+                if not interior:  # bounds checks on the map's border only
+                    vr = ur + _DR[k]
+                    vc = uc + _DC[k]
+                    if vr < 0 or vc < 0 or vr >= h or vc >= w:
+                        continue
+                v = u + offs[k]
+                if trav[v] == 0 or done[v]:
+                    continue
+                if k >= 4:
+                    if trav[u + side_a[k]] == 0 and trav[u + side_b[k]] == 0:
+                        continue
+                    nd = du + SQRT2
+                else:
+                    nd = du + 1.0
+                if nd < dist[v]:
+                    dist[v] = nd
+                    parent[v] = u
+                    nb = (b + 1) if nd < level + 1 + 1.0 else (b + 2)
+                    if nb >= 3:
+                        nb -= 3
+                    buckets[nb, tails[nb]] = v
+                    tails[nb] += 1
+        tails[b] = 0
+        if stopping:
+            return False
+        level += 1
+    return True
+
+
+@njit(cache=True, nogil=True)
+def trace_path(parent: np.ndarray, goal: int, out: np.ndarray) -> int:
+    """Write the flat cells from the source to `goal` into `out`; return their count."""
+    n = 0
+    v = goal
+    while v >= 0:
+        out[n] = v
+        n += 1
+        v = parent[v]
+    # Reverse in place: the walk above went goal -> source.
+    for i in range(n // 2):
+        out[i], out[n - 1 - i] = out[n - 1 - i], out[i]
+    return n
+
+
+def reachable_from(traversable: np.ndarray, sources) -> np.ndarray:
+    """bool (H, W): the cells a search from `sources` (one flat index or several) reaches.
+
+    With the no-squeeze rule, a diagonal step is allowed only when a cell beside it is
+    traversable, so the straight path around it exists too: reachability is exactly
+    4-connectivity, which OpenCV labels far faster than a search.
+    """
+    src = np.atleast_1d(np.asarray(sources, dtype=np.int64))
+    trav = np.ascontiguousarray(traversable, dtype=np.uint8)
+    if not trav.flat[src].all():
+        trav = trav.copy()
+        trav.flat[src] = 1  # the robots' own cells always count
+    _, labels = cv2.connectedComponents(trav, connectivity=4, ltype=cv2.CV_32S)
+    return np.isin(labels, labels.flat[src]) if src.size > 1 else labels == labels.flat[src[0]]
+
+
+class Planner:
+    """Shortest-path searches on one map size, with reusable scratch buffers."""
+
+    def __init__(self, shape: tuple[int, int]):
+        self.shape = (int(shape[0]), int(shape[1]))
+        size = self.shape[0] * self.shape[1]
+        self._buckets = np.empty((3, 8 * size + 8), dtype=np.int32)
+        self.timings = {"planning": 0.0}  # cumulative search seconds (a world shares its own dict)
+
+    def search(self, traversable: np.ndarray, sources, stop_cells=None):
+        """Dijkstra from `sources` (flat indices, 1 to 8) over `traversable`.
+
+        Returns (dist (H*W,), parent (H*W,), done (H*W,), complete). With `stop_cells` it
+        stops once the nearest of them (and every cell tied with it) is settled.
+        """
+        if traversable.shape != self.shape:
+            raise ValueError(f"traversable has shape {traversable.shape}, planner expects {self.shape}")
+        size = self.shape[0] * self.shape[1]
+        src = np.atleast_1d(np.asarray(sources, dtype=np.int64))
+        if src.size == 0 or src.size > 8 or src.min() < 0 or src.max() >= size:
+            raise ValueError(f"sources must be 1 to 8 flat cell indices in [0, {size}), got {src}")
+        stop = np.zeros(size, dtype=np.uint8)
+        if stop_cells is not None:
+            stop[np.asarray(stop_cells, dtype=np.int64)] = 1
+        dist = np.empty(size, dtype=np.float64)
+        parent = np.empty(size, dtype=np.int64)
+        done = np.empty(size, dtype=np.uint8)
+        t0 = time.perf_counter()
+        complete = shortest_paths(np.ascontiguousarray(traversable, dtype=np.uint8), src, stop, dist, parent,
+                                  self._buckets, done)
+        self.timings["planning"] += time.perf_counter() - t0
+        return dist, parent, done, complete
+
+
+class PathsFrom:
+    """Shortest paths from one cell over one traversable map, searched only as far as asked.
+
+    A method that needs every target's distance triggers one full search; one that needs only
+    the nearest target stops the search there. Either search then serves the path to the goal.
+    """
+
+    def __init__(self, planner: Planner, traversable: np.ndarray, source: int):
+        self.planner = planner
+        self.traversable = traversable
+        self.source = int(source)
+        self._dist = self._parent = self._done = None
+        self._complete = False
+        self._reachable = None
+
+    @property
+    def reachable(self) -> np.ndarray:
+        """bool (H, W): cells a path from the source reaches."""
+        if self._reachable is None:
+            self._reachable = reachable_from(self.traversable, self.source)
+        return self._reachable
+
+    def _search(self, stop_cells=None) -> None:
+        self._dist, self._parent, self._done, self._complete = self.planner.search(
+            self.traversable, self.source, stop_cells
+        )
+
+    def distances(self, cells) -> np.ndarray:
+        """float64: exact path lengths (cells) to `cells`, inf where unreachable."""
+        if not self._complete:
+            self._search()
+        return self._dist[np.asarray(cells, dtype=np.int64)]
+
+    def nearest(self, cells) -> int:
+        """Index into `cells` of the one with the shortest path (ties: lowest cell index); -1 if none."""
+        cells = np.asarray(cells, dtype=np.int64)
+        if cells.size == 0:
+            return -1
+        if not self._complete:
+            self._search(stop_cells=cells)
+        ok = self._done[cells] != 0
+        if not ok.any():
+            return -1
+        idx = np.flatnonzero(ok)
+        order = np.lexsort((cells[idx], self._dist[cells[idx]]))
+        return int(idx[order[0]])
+
+    def path_to(self, cell: int) -> np.ndarray:
+        """int64 flat cells of a shortest path from the source to `cell` (source first)."""
+        cell = int(cell)
+        if self._done is None or not self._done[cell]:
+            self._search(stop_cells=[cell])
+        if not self._done[cell]:
+            raise ValueError(f"cell {divmod(cell, self.traversable.shape[1])} is not reachable")
+        out = np.empty(self._parent.size, dtype=np.int64)
+        n = trace_path(self._parent, cell, out)
+        return out[:n].copy()

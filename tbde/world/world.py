@@ -1,0 +1,672 @@
+"""ExplorationWorld: a robot team exploring a ground-truth map (paper sections 3, 4.2, 4.3).
+
+Event-driven: `step(goals)` gives each robot that asked for one a goal, then advances
+simulated time in ticks of dt until some robot needs a new goal or the episode ends. Knows
+nothing of torch or of any policy; the hot loop is `dynamics.advance` (numba).
+
+Typical use::
+
+    world = ExplorationWorld(random_map(seed=3), WorldConfig(n_robots=2), seed=0)
+    world.reset()
+    while not world.done:
+        goals = {i: pick(world.targets(i)) for i in world.asking}
+        world.step(goals)
+    print(world.metrics())
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from tbde.world import dynamics as dyn
+from tbde.world.cells import FREE, OBSTACLE, UNKNOWN
+from tbde.world.config import WorldConfig
+from tbde.world.frontiers import FrontierTargets, frontier_mask, frontier_targets, goal_is_live
+from tbde.world.lidar import flat_rays
+from tbde.world.maps import GridMap
+from tbde.world.planning import (
+    PathsFrom,
+    Planner,
+    disk_kernel,
+    disk_offsets,
+    reachable_from,
+    traversable_mask,
+)
+
+
+class PlacementError(ValueError):
+    """Robots cannot be placed as asked."""
+
+
+class GoalError(ValueError):
+    """A goal that the world cannot accept."""
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """What one decision step did. Areas in m^2, times in s."""
+
+    reward: float
+    new_area_m2: float
+    repeat_area_m2: float
+    elapsed_s: float
+    decisions: int
+    completed: bool
+    terminated: bool
+    truncated: bool
+    reward_terms: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class EpisodeMetrics:
+    time_s: float
+    distance_m: float
+    robot_distance_m: tuple[float, ...]
+    coverage: float  # explored fraction of the free space reachable from the starts
+    decisions: int
+    overlap: float  # sum of the robots' own coverages minus 1
+    completed: bool
+    truncated: bool
+    progress_t: np.ndarray  # s, one entry per tick from 0
+    progress_coverage: np.ndarray  # explored fraction at those times
+
+    def summary(self) -> dict:
+        """The scalar metrics as a plain dict (for printing, CSV rows, logging)."""
+        return {
+            "time_s": round(self.time_s, 3),
+            "distance_m": round(self.distance_m, 3),
+            "robot_distance_m": [round(d, 3) for d in self.robot_distance_m],
+            "coverage": round(self.coverage, 5),
+            "decisions": self.decisions,
+            "overlap": round(self.overlap, 5),
+            "completed": self.completed,
+            "truncated": self.truncated,
+        }
+
+
+@dataclass(frozen=True)
+class RobotView:
+    """What one robot knows when it must choose a goal: the only input a method gets.
+
+    Decentralized execution (paper 4.3): its own map, its own cell, its frontier targets, and
+    the last communicated cell and goal of each teammate with the age of that message.
+    Teammates with age 0 are in contact now (same network).
+    """
+
+    robot: int
+    time_s: float
+    cell: tuple[int, int]
+    local_map: np.ndarray  # uint8 (H, W), read-only
+    targets: FrontierTargets
+    teammate_cell: np.ndarray  # int64 (n, 2), -1 where never heard
+    teammate_goal: np.ndarray  # int64 (n, 2), -1 where never heard or no goal
+    teammate_age_s: np.ndarray  # float64 (n,), inf where never heard
+    resolution: float  # m per cell
+    config: WorldConfig
+
+    @property
+    def n_robots(self) -> int:
+        return self.teammate_cell.shape[0]
+
+    @property
+    def in_contact(self) -> np.ndarray:
+        """bool (n,): teammates in contact now (itself included)."""
+        return self.teammate_age_s == 0.0
+
+
+class ExplorationWorld:
+    """The ground truth, every robot's local map and the server's global map, in one simulation."""
+
+    def __init__(self, grid: GridMap, config: WorldConfig | None = None, seed: int | None = None,
+                 starts=None):
+        self.grid = grid
+        self.config = config = config or WorldConfig()
+        if not isinstance(config, WorldConfig):
+            raise TypeError(f"config must be a WorldConfig, got {type(config).__name__}")
+        res = grid.resolution
+        self.n = config.n_robots
+        self.h, self.w = grid.shape
+        self._truth = np.ascontiguousarray(grid.occupied, dtype=np.uint8)
+        self._rays = flat_rays(config.sensor_range_m / res, self.w)
+        radius = config.robot_radius_m / res
+        self._clearance = disk_offsets(radius)
+        self._clearance_kernel = disk_kernel(radius)
+        self._comm2 = (config.comm_range_m / res) ** 2 if math.isfinite(config.comm_range_m) else math.inf
+        self._step_cells = config.speed_mps * config.dt_s / res
+        self.max_time_s = config.time_cap_s(self.h * self.w * res * res)
+        self._max_ticks = max(1, int(math.floor(self.max_time_s / config.dt_s + 1e-9)))
+        self._planner = Planner(grid.shape)
+        self._seed = seed
+        self._rng = np.random.default_rng(seed)
+        self._label_ground_truth()
+        self._fixed_starts = None if starts is None else self._check_starts(starts)
+        # Where robots may start, and the free space that counts for coverage.
+        self._start_cells = self._start_region()
+        self._reset_state()
+        self._started = False
+        # Cumulative wall seconds per part, for bench/sim_speed.py: the compiled tick loop
+        # (motion, communication, scans), frontier extraction, and path planning.
+        self.timings = {"ticks": 0.0, "frontiers": 0.0, "planning": 0.0}
+        self._planner.timings = self.timings
+
+    # ------------------------------------------------------------------ setup
+    def _label_ground_truth(self) -> None:
+        """Fixed per map: where a robot fits and its regions (4-connected, as the planner moves:
+        no squeezing diagonally), and the regions of the free space (for coverage)."""
+        known = np.where(self._truth != 0, OBSTACLE, FREE).astype(np.uint8)
+        self._truth_trav = traversable_mask(known, self._clearance_kernel)
+        self._n_trav_labels, self._trav_labels = cv2.connectedComponents(self._truth_trav, connectivity=4)
+        _, self._free_labels = cv2.connectedComponents((self._truth == 0).view(np.uint8), connectivity=4)
+
+    def _start_region(self) -> np.ndarray:
+        """Flat cells of the largest connected region where a robot fits."""
+        n_labels, labels = self._n_trav_labels, self._trav_labels
+        if n_labels <= 1:
+            raise PlacementError(
+                f"map '{self.grid.name}' has no free cell with clearance robot_radius_m="
+                f"{self.config.robot_radius_m}; reduce the radius or use a map with more free space"
+            )
+        counts = np.bincount(labels.ravel())[1:]
+        region = np.flatnonzero(labels.ravel() == 1 + int(np.argmax(counts)))
+        if region.size < self.n:
+            raise PlacementError(
+                f"map '{self.grid.name}' has room for {region.size} robots, n_robots={self.n} asked"
+            )
+        return region
+
+    def _draw_starts(self) -> np.ndarray:
+        """Distinct random start cells: anywhere in the region, or around one random cell."""
+        region = self._start_cells
+        spread = self.config.start_spread_m
+        if spread is None:
+            return self._rng.choice(region, size=self.n, replace=False)
+        radius = spread / self.grid.resolution
+        for _ in range(100):
+            centre = int(self._rng.choice(region))
+            dr = region // self.w - centre // self.w
+            dc = region % self.w - centre % self.w
+            near = region[dr * dr + dc * dc <= radius * radius]
+            if near.size >= self.n:
+                return self._rng.choice(near, size=self.n, replace=False)
+        raise PlacementError(f"start_spread_m={spread} leaves no room for {self.n} robots around any cell of "
+                             f"map '{self.grid.name}'; allow a larger spread")
+
+    def _check_starts(self, starts) -> np.ndarray:
+        cells = np.asarray(starts)
+        if cells.shape != (self.n, 2):
+            raise PlacementError(f"starts must be {self.n} (row, col) pairs, got shape {cells.shape}")
+        trav = self._truth_trav
+        for i, (r, c) in enumerate(cells):
+            if not (0 <= r < self.h and 0 <= c < self.w):
+                raise PlacementError(f"starts[{i}] = ({r}, {c}) is outside the {self.h}x{self.w} map")
+            if self._truth[r, c]:
+                raise PlacementError(f"starts[{i}] = ({r}, {c}) is inside an obstacle")
+            if not trav[r, c]:
+                raise PlacementError(
+                    f"starts[{i}] = ({r}, {c}) is closer than robot_radius_m="
+                    f"{self.config.robot_radius_m} to an obstacle"
+                )
+        flat = cells[:, 0] * self.w + cells[:, 1]
+        if len(set(self._trav_labels.ravel()[flat].tolist())) > 1:
+            raise PlacementError("starts must lie in one connected free region")
+        return flat.astype(np.int64)
+
+    def _reset_state(self) -> None:
+        n, h, w = self.n, self.h, self.w
+        self._maps = np.zeros((n, h, w), dtype=np.uint8)
+        self._dead = np.zeros((n, h, w), dtype=np.uint8)
+        self._own = np.zeros((n, h, w), dtype=np.uint8)
+        self._global = np.zeros((h, w), dtype=np.uint8)
+        self._global_dead = np.zeros((h, w), dtype=np.uint8)
+        self._stamp = np.zeros((h, w), dtype=np.int32)
+        self._path = np.zeros((n, h * w), dtype=np.int64)
+        self._path_len = np.ones(n, dtype=np.int64)
+        self._path_idx = np.zeros(n, dtype=np.int64)
+        self._seg_prog = np.zeros(n, dtype=np.float64)
+        self._goal = np.full(n, -1, dtype=np.int64)
+        self._goal_cluster: list[np.ndarray | None] = [None] * n
+        self._status = np.full(n, dyn.IDLE, dtype=np.int64)
+        self._reason = np.full(n, dyn.START, dtype=np.int64)
+        self._distance = np.zeros(n, dtype=np.float64)
+        self._net = 1 << np.arange(n, dtype=np.int64)
+        self._heard_cell = np.full((n, n), -1, dtype=np.int64)
+        self._heard_goal = np.full((n, n), -1, dtype=np.int64)
+        self._heard_tick = np.full((n, n), -1, dtype=np.int64)
+        self._visible = np.zeros(len(self._rays.nodes), dtype=np.uint8)
+        self._last_scan = np.full((n, 2), -1, dtype=np.int64)  # (cell, step id) of the last scan
+        self._seen = np.zeros(len(self._rays.cells), dtype=np.uint8)
+        self._queue = np.zeros(self.config.min_frontier_size + 1, dtype=np.int64)
+        self._progress = np.zeros(self._max_ticks + 1, dtype=np.int64)
+        self._trail = np.zeros((n, self._max_ticks + 1), dtype=np.int64)
+        self._counters = np.zeros(4, dtype=np.int64)
+        self._tick = 0
+        self._step_id = 0
+        self._witness = -1
+        self._witness_until = -1
+        self._decisions = 0
+        self._terminated = False
+        self._truncated = False
+        self._asking: list[int] = []
+        self._targets: dict[int, FrontierTargets] = {}
+
+    def reset(self, seed: int | None = None, starts=None) -> list[int]:
+        """Start a new episode; returns the robots asking for a goal."""
+        if seed is not None:
+            self._seed = seed
+            self._rng = np.random.default_rng(seed)
+        self._reset_state()
+        if starts is not None:
+            cells = self._check_starts(starts)
+        elif self._fixed_starts is not None:
+            cells = self._fixed_starts
+        else:
+            cells = self._draw_starts()
+        self._start = cells.astype(np.int64)
+        self._path[:, 0] = self._start
+        # Coverage counts the free space connected to the starts (4-connected: the LiDAR
+        # cannot see through a diagonal squeeze, so neither can a robot explore past one).
+        labels = self._free_labels
+        self._reachable = np.isin(labels, np.unique(labels.ravel()[self._start]))
+        self._n_reachable = int(self._reachable.sum())
+        share = self.config.completion_coverage
+        self._covered_count = -1 if share is None else int(math.ceil(share * self._n_reachable - 1e-9))
+        self._started = True
+        self._advance(first=True)
+        if 0 <= self._covered_count <= self._counters[3]:
+            self._finish()  # the start's scans already meet the completion rule
+        else:
+            self._collect_requests()
+            if not self._asking and not self._check_done():
+                self._run()  # nobody has a target yet: let time pass until that changes
+        self._counters[:3] = 0  # the start's scan is not rewarded
+        return list(self._asking)
+
+    # --------------------------------------------------------------- queries
+    @property
+    def done(self) -> bool:
+        return self._terminated or self._truncated
+
+    @property
+    def asking(self) -> list[int]:
+        """Robots that need a goal now (each has at least one target)."""
+        return list(self._asking)
+
+    @property
+    def time_s(self) -> float:
+        return self._tick * self.config.dt_s
+
+    def targets(self, robot: int) -> FrontierTargets:
+        """The frontier targets of an asking robot, from its own map."""
+        if robot not in self._targets:
+            raise GoalError(f"robot {robot} is not asking for a goal (asking: {self._asking})")
+        return self._targets[robot]
+
+    def view(self, robot: int) -> RobotView:
+        """Everything an asking robot knows (see RobotView)."""
+        targets = self.targets(robot)
+        heard = self.teammates(robot)
+        r, c = (int(v) for v in self.cells()[robot])
+        return RobotView(robot=robot, time_s=self.time_s, cell=(r, c), local_map=self.local_map(robot),
+                         targets=targets, teammate_cell=heard["cell"], teammate_goal=heard["goal"],
+                         teammate_age_s=heard["age_s"], resolution=self.grid.resolution, config=self.config)
+
+    def local_map(self, robot: int) -> np.ndarray:
+        """Robot's map in the paper's encoding (read-only view)."""
+        view = self._maps[robot].view()
+        view.setflags(write=False)
+        return view
+
+    @property
+    def global_map(self) -> np.ndarray:
+        view = self._global.view()
+        view.setflags(write=False)
+        return view
+
+    def cells(self) -> np.ndarray:
+        """int64 (n, 2): the (row, col) cell each robot stands on."""
+        flat = np.array([dyn.scan_cell(self._path, self._path_len, self._path_idx, self._seg_prog, i, self.w)
+                         for i in range(self.n)], dtype=np.int64)
+        return np.stack([flat // self.w, flat % self.w], axis=1)
+
+    def positions(self) -> np.ndarray:
+        """float64 (n, 2): each robot's exact (row, col) along its path, in cells."""
+        out = np.empty((self.n, 2))
+        for i in range(self.n):
+            k = self._path_idx[i]
+            a = self._path[i, k]
+            pa = np.array([a // self.w, a % self.w], dtype=float)
+            if k + 1 < self._path_len[i] and self._seg_prog[i] > 0:
+                b = self._path[i, k + 1]
+                pb = np.array([b // self.w, b % self.w], dtype=float)
+                out[i] = pa + (pb - pa) * self._seg_prog[i] / np.linalg.norm(pb - pa)
+            else:
+                out[i] = pa
+        return out
+
+    def remaining_path(self) -> np.ndarray:
+        """float64 (n,): path length (cells) each robot still has to travel to its goal; 0 if none."""
+        out = np.zeros(self.n)
+        for i in range(self.n):
+            k, end = self._path_idx[i], self._path_len[i]
+            if self._goal[i] < 0 or k + 1 >= end:
+                continue
+            p = self._path[i, k:end]
+            steps = np.hypot(np.diff(p // self.w), np.diff(p % self.w))
+            out[i] = max(0.0, float(steps.sum()) - float(self._seg_prog[i]))
+        return out
+
+    def goals(self) -> np.ndarray:
+        """int64 (n, 2): each robot's current goal cell, (-1, -1) for none."""
+        g = self._goal
+        return np.where(g[:, None] >= 0, np.stack([g // self.w, g % self.w], axis=1), -1)
+
+    def teammates(self, robot: int) -> dict[str, np.ndarray]:
+        """What `robot` last heard from each teammate (itself included, heard now).
+
+        cell / goal: (n, 2) (row, col), -1 where never heard or no goal; age_s: (n,) seconds
+        since it heard them, inf where never.
+        """
+        cell, goal, tick = self._heard_cell[robot], self._heard_goal[robot], self._heard_tick[robot]
+
+        def rc(flat):
+            return np.where(flat[:, None] >= 0, np.stack([flat // self.w, flat % self.w], axis=1), -1)
+
+        age = np.where(tick >= 0, (self._tick - tick) * self.config.dt_s, np.inf)
+        return {"cell": rc(cell), "goal": rc(goal), "age_s": age}
+
+    def trajectory(self, robot: int) -> np.ndarray:
+        """(ticks + 1, 2) cells the robot stood on at every tick so far."""
+        t = self._trail[robot, : self._tick + 1]
+        return np.stack([t // self.w, t % self.w], axis=1)
+
+    def path(self, robot: int) -> np.ndarray:
+        """(k, 2) cells of the robot's current path, from the cell it is leaving."""
+        p = self._path[robot, self._path_idx[robot] : self._path_len[robot]]
+        return np.stack([p // self.w, p % self.w], axis=1)
+
+    # ------------------------------------------------------------------ step
+    def step(self, goals) -> StepResult:
+        """Give goals to the asking robots, then run until one needs a goal or the episode ends.
+
+        `goals`: {robot: (row, col) or flat cell index} or a sequence aligned with `asking`.
+        Every asking robot must get a goal: a known free cell in its own map that it can reach
+        (normally one of `targets(robot).cells`).
+        """
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        if self.done:
+            raise RuntimeError("the episode is over; call reset()")
+        goals = self._normalise_goals(goals)
+        self._step_id += 1
+        self._counters[:3] = 0
+        start_tick = self._tick
+        for robot, cell in goals.items():
+            self._assign(robot, cell)
+        self._asking = []
+        self._targets.clear()
+        self._run()
+        return self._reward(start_tick, len(goals))
+
+    def _normalise_goals(self, goals) -> dict[int, int]:
+        if not isinstance(goals, dict):
+            goals = list(goals)
+            if len(goals) != len(self._asking):
+                raise GoalError(f"expected {len(self._asking)} goals for robots {self._asking}, "
+                                f"got {len(goals)}")
+            goals = dict(zip(self._asking, goals, strict=True))
+        missing = [r for r in self._asking if r not in goals]
+        extra = [r for r in goals if r not in self._asking]
+        if missing or extra:
+            raise GoalError(f"goals must be given for exactly the asking robots {self._asking}; "
+                            f"missing {missing}, not asking {extra}")
+        out = {}
+        size = self.h * self.w
+        for robot, cell in goals.items():
+            if np.ndim(cell) == 0:
+                flat = int(cell)
+                if not 0 <= flat < size:
+                    raise GoalError(f"goal for robot {robot} must be a cell index in [0, {size}), got {flat}")
+            else:
+                r, c = (int(v) for v in cell)
+                if not (0 <= r < self.h and 0 <= c < self.w):
+                    raise GoalError(f"goal for robot {robot} ({r}, {c}) is outside the {self.h}x{self.w} map")
+                flat = r * self.w + c
+            value = self._maps[robot].flat[flat]
+            if value != FREE:
+                kind = {UNKNOWN: "unknown", OBSTACLE: "an obstacle"}[int(value)]
+                raise GoalError(f"goal for robot {robot} at {divmod(flat, self.w)} is {kind} in its map; "
+                                "a goal must be a known free cell")
+            if not self._targets[robot].paths.reachable.flat[flat]:
+                raise GoalError(f"goal for robot {robot} at {divmod(flat, self.w)} is not reachable from it")
+            out[robot] = flat
+        return out
+
+    def _assign(self, robot: int, cell: int) -> None:
+        targets = self._targets[robot]
+        if self.config.frontier_pipeline == "paper":  # its goals are re-checked cluster by cluster
+            hit = np.flatnonzero(targets.cells == cell)
+            self._goal_cluster[robot] = targets.cluster_cells(int(hit[0])) if hit.size else None
+        self._set_path(robot, targets.paths.path_to(cell))
+        self._goal[robot] = cell
+        self._status[robot] = dyn.MOVING
+        self._reason[robot] = dyn.NO_REASON
+        self._decisions += 1
+
+    def _anchor(self, robot: int) -> int:
+        """The cell a new path starts from: the end of the segment the robot is on."""
+        k = self._path_idx[robot]
+        moving = self._seg_prog[robot] > 0 and k + 1 < self._path_len[robot]
+        return int(self._path[robot, k + 1 if moving else k])
+
+    def _set_path(self, robot: int, cells: np.ndarray) -> None:
+        """Install a path that starts at the anchor, keeping the robot's place on its segment."""
+        k = self._path_idx[robot]
+        if self._seg_prog[robot] > 0 and k + 1 < self._path_len[robot]:
+            cells = np.concatenate([[self._path[robot, k]], cells])
+        else:
+            self._seg_prog[robot] = 0.0
+        self._path[robot, : cells.size] = cells
+        self._path_len[robot] = cells.size
+        self._path_idx[robot] = 0
+
+    def _traversable(self, robot: int) -> np.ndarray:
+        return traversable_mask(self._maps[robot], self._clearance_kernel)
+
+    def _advance(self, first: bool = False) -> int:
+        t0 = time.perf_counter()
+        r = self._rays
+        events, self._tick = dyn.advance(
+            self._truth, self._maps, self._dead, self._own, self._global, self._global_dead, self._stamp,
+            self._step_id, self._path, self._path_len, self._path_idx, self._seg_prog, self._goal,
+            self._status, self._reason, self._distance, self._net,
+            self._heard_cell, self._heard_goal, self._heard_tick,
+            r.reach, r.rows, r.cols, r.nodes, r.parents, r.side_a, r.side_b, r.cell_of, r.cells,
+            self._visible, self._seen, self._last_scan, self._clearance,
+            self._comm2, self._step_cells, self.config.frontier_pipeline == "robust",
+            self.config.min_frontier_size, self._witness, self._witness_until,
+            self._tick, self._max_ticks, self._covered_count, first, self._progress, self._trail,
+            self._counters, self._queue,
+        )
+        self.timings["ticks"] += time.perf_counter() - t0
+        return events
+
+    def _run(self) -> None:
+        while True:
+            events = self._advance()
+            if events & dyn.EV_REPLAN:
+                self._replan_blocked()
+            if self.config.frontier_pipeline == "paper":
+                self._check_paper_goals()
+            if events & dyn.EV_COVERED:
+                self._finish()
+                return
+            if events & dyn.EV_CHECK and self._check_done():
+                return
+            if events & dyn.EV_TIME:
+                self._truncate()
+                return
+            self._collect_requests()
+            if self._asking:
+                return
+            if events & dyn.EV_STALL and self._stalled():
+                if not self._check_done():
+                    self._truncate()
+                return
+
+    def _truncate(self) -> None:
+        self._truncated = True
+        self._asking = []
+        self._targets.clear()
+
+    def _stalled(self) -> bool:
+        return bool(np.all(self._status == dyn.WAITING))
+
+    def _replan_blocked(self) -> None:
+        for robot in np.flatnonzero((self._status == dyn.MOVING) & (self._reason == dyn.BLOCKED)):
+            robot = int(robot)
+            self._reason[robot] = dyn.NO_REASON
+            goal = int(self._goal[robot])
+            paths = PathsFrom(self._planner, self._traversable(robot), self._anchor(robot))
+            if paths.reachable.flat[goal]:
+                self._set_path(robot, paths.path_to(goal))
+            else:
+                self._status[robot] = dyn.IDLE
+                self._reason[robot] = dyn.UNREACHABLE
+
+    def _check_paper_goals(self) -> None:
+        """The paper's Canny frontiers are not local: test each goal's cluster on a fresh edge map."""
+        for robot in np.flatnonzero(self._status == dyn.MOVING):
+            if not self._paper_goal_live(int(robot)):
+                self._status[robot] = dyn.IDLE
+                self._reason[robot] = dyn.CLEARED
+
+    def _paper_goal_live(self, robot: int) -> bool:
+        cluster = self._goal_cluster[robot]
+        if cluster is None:
+            return False
+        edges = frontier_mask(self._maps[robot], "paper", self._dead[robot])
+        return bool(edges.flat[cluster].any())
+
+    def _goal_live(self, robot: int) -> bool:
+        if self.config.frontier_pipeline == "paper":
+            return self._paper_goal_live(robot)
+        return bool(goal_is_live(self._maps[robot], self._dead[robot], int(self._goal[robot])))
+
+    def _collect_requests(self) -> None:
+        """Compute targets for the idle robots; those with none wait for their map to change."""
+        self._asking = []
+        for robot in np.flatnonzero(self._status == dyn.IDLE):
+            robot = int(robot)
+            if self._reason[robot] == dyn.REACHED and self._goal[robot] >= 0 and self._goal_live(robot):
+                self._mark_dead(robot)
+            t0 = time.perf_counter()
+            paths = PathsFrom(self._planner, self._traversable(robot), self._anchor(robot))
+            reachable = paths.reachable
+            t1 = time.perf_counter()
+            targets = frontier_targets(self._maps[robot], reachable, self.config.frontier_pipeline,
+                                       self.config.min_frontier_size, self._dead[robot], paths)
+            self.timings["planning"] += t1 - t0
+            self.timings["frontiers"] += time.perf_counter() - t1
+            self._goal[robot] = -1
+            if len(targets):
+                self._asking.append(robot)
+                self._targets[robot] = targets
+            else:
+                self._status[robot] = dyn.WAITING
+                self._reason[robot] = dyn.NO_REASON
+
+    def _mark_dead(self, robot: int) -> None:
+        """The robot stands at its goal and the frontier is still there: it cannot be cleared
+        from here. Mark those frontier cells dead for the robot's network so no one returns."""
+        goal = int(self._goal[robot])
+        if self.config.frontier_pipeline == "paper":
+            cells = self._goal_cluster[robot]
+        else:
+            r, c = divmod(goal, self.w)
+            r0, r1, c0, c1 = max(r - 2, 0), min(r + 3, self.h), max(c - 2, 0), min(c + 3, self.w)
+            block = frontier_mask(self._maps[robot][r0:r1, c0:c1], "robust", self._dead[robot][r0:r1, c0:c1])
+            rr, cc = np.nonzero(block)
+            cells = (rr + r0) * self.w + (cc + c0)
+        members = [j for j in range(self.n) if self._net[robot] >> j & 1]
+        for j in members:
+            self._dead[j].flat[cells] = 1
+        self._global_dead.flat[cells] = 1
+
+    def _check_done(self) -> bool:
+        """Exact check: is any frontier cluster of the global map reachable by some robot?"""
+        t0 = time.perf_counter()
+        trav = traversable_mask(self._global, self._clearance_kernel)
+        reachable = reachable_from(trav, [self._anchor(robot) for robot in range(self.n)])
+        t1 = time.perf_counter()
+        targets = frontier_targets(self._global, reachable, self.config.frontier_pipeline,
+                                   self.config.min_frontier_size, self._global_dead)
+        self.timings["planning"] += t1 - t0
+        self.timings["frontiers"] += time.perf_counter() - t1
+        if len(targets):
+            # A reachable target proves the episode goes on; trust it for a second only,
+            # since newly seen obstacles can cut it off.
+            self._witness = int(targets.cells[0])
+            self._witness_until = self._tick + max(1, round(1.0 / self.config.dt_s))
+            return False
+        self._finish()
+        return True
+
+    def _finish(self) -> None:
+        self._terminated = True
+        self._asking = []
+        self._targets.clear()
+
+    # ---------------------------------------------------------------- reward
+    def _reward(self, start_tick: int, decisions: int) -> StepResult:
+        cfg = self.config
+        cell_area = self.grid.resolution**2
+        new = float(self._counters[0] + self._counters[1]) * cell_area
+        repeat = float(self._counters[2]) * cell_area
+        elapsed = (self._tick - start_tick) * cfg.dt_s
+        w = cfg.reward
+        terms = {
+            "explore": w.new_area * new,
+            "repeat": -w.repeat_area * repeat,
+            "time": -w.time * elapsed,
+            "decision": -w.decision * decisions,
+            "complete": w.completion if self._terminated else 0.0,
+        }
+        return StepResult(
+            reward=float(sum(terms.values())), new_area_m2=new, repeat_area_m2=repeat, elapsed_s=elapsed,
+            decisions=decisions, completed=self._terminated, terminated=self._terminated,
+            truncated=self._truncated, reward_terms=terms,
+        )
+
+    # --------------------------------------------------------------- metrics
+    def coverage(self) -> float:
+        known_free = (self._global == FREE) & self._reachable
+        return float(known_free.sum()) / self._n_reachable
+
+    def running_metrics(self) -> dict[str, float]:
+        """The cheap scalar metrics so far: time_s, distance_m, decisions, coverage."""
+        return {"time_s": self.time_s, "distance_m": float(self._distance.sum() * self.grid.resolution),
+                "decisions": self._decisions, "coverage": self._progress[self._tick] / self._n_reachable}
+
+    def metrics(self) -> EpisodeMetrics:
+        cfg = self.config
+        res = self.grid.resolution
+        own = [float(((self._own[i] != 0) & (self._truth == 0) & self._reachable).sum()) / self._n_reachable
+               for i in range(self.n)]
+        t = np.arange(self._tick + 1) * cfg.dt_s
+        return EpisodeMetrics(
+            time_s=self._tick * cfg.dt_s,
+            distance_m=float(self._distance.sum() * res),
+            robot_distance_m=tuple(float(d * res) for d in self._distance),
+            coverage=self.coverage(),
+            decisions=self._decisions,
+            overlap=sum(own) - 1.0,
+            completed=self._terminated,
+            truncated=self._truncated,
+            progress_t=t,
+            progress_coverage=self._progress[: self._tick + 1] / self._n_reachable,
+        )
