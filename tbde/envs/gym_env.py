@@ -24,7 +24,8 @@ from tbde.envs.core import ExplorationCore, MapSource
 from tbde.envs.observation import AGE_CAP_S
 from tbde.world.cells import FREE
 from tbde.world.config import WorldConfig
-from tbde.world.maps import load_map, random_map
+from tbde.world.map_files import load_map
+from tbde.world.maps import random_map
 from tbde.world.world import ExplorationWorld
 
 ENV_ID = "tbde/MultiRobotExploration-v0"

@@ -25,7 +25,8 @@ from tqdm import tqdm
 
 from tbde.methods.episode import run_episode
 from tbde.world.config import WorldConfig
-from tbde.world.maps import GridMap, MapError, load_map, random_map
+from tbde.world.map_files import load_map
+from tbde.world.maps import GridMap, MapError, random_map
 from tbde.world.world import ExplorationWorld, PlacementError
 
 RESULT_COLUMNS = [

@@ -11,6 +11,18 @@ from tbde.methods.registry import CLASSICAL_METHODS, LEARNED_METHODS, METHODS, m
 from tbde.methods.tbde_net import PolicyMethod
 
 __all__ = [
-    "CLASSICAL_METHODS", "LEARNED_METHODS", "METHODS", "Assignment", "CoordinatedUtility", "Method", "NearestFrontier", "NextBestView",
-    "PlanningBased", "PolicyMethod", "RandomFrontier", "make_method", "method_class", "predict_teammate",
+    "CLASSICAL_METHODS",
+    "LEARNED_METHODS",
+    "METHODS",
+    "Assignment",
+    "CoordinatedUtility",
+    "Method",
+    "NearestFrontier",
+    "NextBestView",
+    "PlanningBased",
+    "PolicyMethod",
+    "RandomFrontier",
+    "make_method",
+    "method_class",
+    "predict_teammate",
 ]

@@ -20,17 +20,27 @@ from tensordict import TensorDictBase
 from torchrl.data import LazyTensorStorage, SliceSampler, TensorDictReplayBuffer
 from torchrl.envs.transforms import Transform
 
-AGENTS = "agents"
+from tbde.envs.keys import (
+    ACTION_LOG_PROB,
+    ACTION_MASK,
+    EMBEDDING,
+    GLOBAL_MAP,
+    LOCAL_MAP,
+    LOGITS,
+    MEMORY,
+    SEGMENT_END,
+    TARGET_DISTANCE,
+)
+
 #: Occupancy grids (0 unknown / 100 obstacle / 200 free) stored at 2 bits per cell.
-GRID_KEYS = [(AGENTS, "observation", "local_map"), ("state", "global_map")]
+GRID_KEYS = [LOCAL_MAP, GLOBAL_MAP]
 #: Boolean masks stored at 1 bit per cell.
-MASK_KEYS = [(AGENTS, "action_mask")]
+MASK_KEYS = [ACTION_MASK]
 #: Float maps (the planner's path lengths in cells, ``ExplorationEnv(distances=True)``) stored as
 #: float16: 3 significant digits, exact for integers up to 2048, enough for an input feature.
-HALF_KEYS = [(AGENTS, "observation", "target_distance")]
+HALF_KEYS = [TARGET_DISTANCE]
 #: Recomputed by the policy from the observation and recurrent state: never stored.
-DROP_KEYS = [(AGENTS, "logits"), (AGENTS, "embedding"), (AGENTS, "memory"), (AGENTS, "action_log_prob")]
-SEGMENT_END = ("collector", "segment_end")
+DROP_KEYS = [LOGITS, EMBEDDING, MEMORY, ACTION_LOG_PROB]
 
 
 def pack_grid(grid: torch.Tensor) -> torch.Tensor:

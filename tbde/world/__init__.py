@@ -4,7 +4,8 @@ numpy, OpenCV and numba only: nothing here imports torch, gymnasium or any polic
 """
 
 from tbde.world.config import ConfigError, RewardWeights, WorldConfig
-from tbde.world.maps import GridMap, MapError, load_map, random_map, save_map
+from tbde.world.map_files import load_map, save_map
+from tbde.world.maps import GridMap, MapError, random_map
 from tbde.world.world import (
     EpisodeMetrics,
     ExplorationWorld,

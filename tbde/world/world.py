@@ -18,12 +18,12 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
 
 from tbde.world import dynamics as dyn
+from tbde.world import starts as placement
 from tbde.world.cells import FREE, OBSTACLE, UNKNOWN
 from tbde.world.config import WorldConfig
 from tbde.world.frontiers import FrontierTargets, frontier_mask, frontier_targets, goal_is_live
@@ -37,86 +37,9 @@ from tbde.world.planning import (
     reachable_from,
     traversable_mask,
 )
+from tbde.world.types import EpisodeMetrics, GoalError, PlacementError, RobotView, StepResult
 
-
-class PlacementError(ValueError):
-    """Robots cannot be placed as asked."""
-
-
-class GoalError(ValueError):
-    """A goal that the world cannot accept."""
-
-
-@dataclass(frozen=True)
-class StepResult:
-    """What one decision step did. Areas in m^2, times in s."""
-
-    reward: float
-    new_area_m2: float
-    repeat_area_m2: float
-    elapsed_s: float
-    decisions: int
-    completed: bool
-    terminated: bool
-    truncated: bool
-    reward_terms: dict = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class EpisodeMetrics:
-    time_s: float
-    distance_m: float
-    robot_distance_m: tuple[float, ...]
-    coverage: float  # explored fraction of the free space reachable from the starts
-    decisions: int
-    overlap: float  # sum of the robots' own coverages minus 1
-    completed: bool
-    truncated: bool
-    progress_t: np.ndarray  # s, one entry per tick from 0
-    progress_coverage: np.ndarray  # explored fraction at those times
-
-    def summary(self) -> dict:
-        """The scalar metrics as a plain dict (for printing, CSV rows, logging)."""
-        return {
-            "time_s": round(self.time_s, 3),
-            "distance_m": round(self.distance_m, 3),
-            "robot_distance_m": [round(d, 3) for d in self.robot_distance_m],
-            "coverage": round(self.coverage, 5),
-            "decisions": self.decisions,
-            "overlap": round(self.overlap, 5),
-            "completed": self.completed,
-            "truncated": self.truncated,
-        }
-
-
-@dataclass(frozen=True)
-class RobotView:
-    """What one robot knows when it must choose a goal: the only input a method gets.
-
-    Decentralized execution (paper 4.3): its own map, its own cell, its frontier targets, and
-    the last communicated cell and goal of each teammate with the age of that message.
-    Teammates with age 0 are in contact now (same network).
-    """
-
-    robot: int
-    time_s: float
-    cell: tuple[int, int]
-    local_map: np.ndarray  # uint8 (H, W), read-only
-    targets: FrontierTargets
-    teammate_cell: np.ndarray  # int64 (n, 2), -1 where never heard
-    teammate_goal: np.ndarray  # int64 (n, 2), -1 where never heard or no goal
-    teammate_age_s: np.ndarray  # float64 (n,), inf where never heard
-    resolution: float  # m per cell
-    config: WorldConfig
-
-    @property
-    def n_robots(self) -> int:
-        return self.teammate_cell.shape[0]
-
-    @property
-    def in_contact(self) -> np.ndarray:
-        """bool (n,): teammates in contact now (itself included)."""
-        return self.teammate_age_s == 0.0
+__all__ = ["EpisodeMetrics", "ExplorationWorld", "GoalError", "PlacementError", "RobotView", "StepResult"]
 
 
 class ExplorationWorld:
@@ -164,57 +87,16 @@ class ExplorationWorld:
         _, self._free_labels = cv2.connectedComponents((self._truth == 0).view(np.uint8), connectivity=4)
 
     def _start_region(self) -> np.ndarray:
-        """Flat cells of the largest connected region where a robot fits."""
-        n_labels, labels = self._n_trav_labels, self._trav_labels
-        if n_labels <= 1:
-            raise PlacementError(
-                f"map '{self.grid.name}' has no free cell with clearance robot_radius_m="
-                f"{self.config.robot_radius_m}; reduce the radius or use a map with more free space"
-            )
-        counts = np.bincount(labels.ravel())[1:]
-        region = np.flatnonzero(labels.ravel() == 1 + int(np.argmax(counts)))
-        if region.size < self.n:
-            raise PlacementError(
-                f"map '{self.grid.name}' has room for {region.size} robots, n_robots={self.n} asked"
-            )
-        return region
+        return placement.start_region(self._n_trav_labels, self._trav_labels, self.n, self.grid.name,
+                                   self.config.robot_radius_m)
 
     def _draw_starts(self) -> np.ndarray:
-        """Distinct random start cells: anywhere in the region, or around one random cell."""
-        region = self._start_cells
-        spread = self.config.start_spread_m
-        if spread is None:
-            return self._rng.choice(region, size=self.n, replace=False)
-        radius = spread / self.grid.resolution
-        for _ in range(100):
-            centre = int(self._rng.choice(region))
-            dr = region // self.w - centre // self.w
-            dc = region % self.w - centre % self.w
-            near = region[dr * dr + dc * dc <= radius * radius]
-            if near.size >= self.n:
-                return self._rng.choice(near, size=self.n, replace=False)
-        raise PlacementError(f"start_spread_m={spread} leaves no room for {self.n} robots around any cell of "
-                             f"map '{self.grid.name}'; allow a larger spread")
+        return placement.draw_starts(self._rng, self._start_cells, self.n, self.w, self.config.start_spread_m,
+                                  self.grid.resolution, self.grid.name)
 
-    def _check_starts(self, starts) -> np.ndarray:
-        cells = np.asarray(starts)
-        if cells.shape != (self.n, 2):
-            raise PlacementError(f"starts must be {self.n} (row, col) pairs, got shape {cells.shape}")
-        trav = self._truth_trav
-        for i, (r, c) in enumerate(cells):
-            if not (0 <= r < self.h and 0 <= c < self.w):
-                raise PlacementError(f"starts[{i}] = ({r}, {c}) is outside the {self.h}x{self.w} map")
-            if self._truth[r, c]:
-                raise PlacementError(f"starts[{i}] = ({r}, {c}) is inside an obstacle")
-            if not trav[r, c]:
-                raise PlacementError(
-                    f"starts[{i}] = ({r}, {c}) is closer than robot_radius_m="
-                    f"{self.config.robot_radius_m} to an obstacle"
-                )
-        flat = cells[:, 0] * self.w + cells[:, 1]
-        if len(set(self._trav_labels.ravel()[flat].tolist())) > 1:
-            raise PlacementError("starts must lie in one connected free region")
-        return flat.astype(np.int64)
+    def _check_starts(self, cells) -> np.ndarray:
+        return placement.check_starts(cells, self.n, self._truth, self._truth_trav, self._trav_labels,
+                                   self.config.robot_radius_m)
 
     def _reset_state(self) -> None:
         n, h, w = self.n, self.h, self.w

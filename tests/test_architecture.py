@@ -1,0 +1,68 @@
+"""The layout's rules (issue 10): the layers import only what lies below them, every TensorDict key
+is defined once (tbde/envs/keys.py), files stay short, and the world never imports torch."""
+
+from __future__ import annotations
+
+import ast
+import pathlib
+
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[1] / "tbde"
+#: world -> envs -> modules -> objectives -> methods -> training / evaluation -> cli
+LAYERS = {"world": 0, "envs": 1, "modules": 2, "objectives": 3, "methods": 4, "training": 5, "evaluation": 5,
+          "cli": 6}
+#: The only file allowed past ~400 lines: the world's state machine around the compiled tick loop.
+LONG_FILES = {"world/world.py"}
+
+
+def _modules():
+    return sorted(p for p in ROOT.rglob("*.py") if p.parent != ROOT)
+
+
+def _imports(path: pathlib.Path) -> set[str]:
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.module:
+            names.add(node.module)
+        elif isinstance(node, ast.Import):
+            names.update(a.name for a in node.names)
+    return names
+
+
+@pytest.mark.parametrize("path", _modules(), ids=lambda p: str(p.relative_to(ROOT)))
+def test_no_module_imports_a_layer_above_it(path):
+    layer = path.relative_to(ROOT).parts[0]
+    for name in _imports(path):
+        parts = name.split(".")
+        if parts[0] == "tbde" and len(parts) > 1 and parts[1] in LAYERS:
+            assert LAYERS[parts[1]] <= LAYERS[layer], f"{path.relative_to(ROOT)} ({layer}) imports {name}"
+
+
+def test_the_world_never_imports_torch_or_an_rl_library():
+    for path in (ROOT / "world").glob("*.py"):
+        top = {name.split(".")[0] for name in _imports(path)}
+        assert not top & {"torch", "tensordict", "torchrl", "gymnasium", "pettingzoo"}, path.name
+
+
+def test_every_tensordict_key_is_defined_once():
+    """Only tbde/envs/keys.py spells the agent group or builds a key tuple from its name."""
+    for path in ROOT.rglob("*.py"):
+        if path.name == "keys.py":
+            continue
+        rel = path.relative_to(ROOT)
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Assign) and isinstance(node.value, ast.Constant):
+                assert node.value.value != "agents", f"{rel}:{node.lineno} defines 'agents'"
+            if isinstance(node, ast.Assign) and isinstance(node.value, ast.Tuple):
+                first = node.value.elts[0] if node.value.elts else None
+                groups = ("agents", "state", "collector")
+                assert not (isinstance(first, ast.Constant) and first.value in groups), (
+                    f"{rel}:{node.lineno} defines a TensorDict key outside keys.py")
+
+
+def test_files_stay_short():
+    for path in ROOT.rglob("*.py"):
+        rel = str(path.relative_to(ROOT))
+        if rel not in LONG_FILES:
+            assert len(path.read_text().splitlines()) <= 420, f"{rel} has more than ~400 lines"
