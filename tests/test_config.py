@@ -1,0 +1,103 @@
+"""The Hydra schemas: a wrong key, type or range is refused naming the field; each default lives in
+its dataclass; the method group works the same in tbde-eval and tbde-explore."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+from hydra import compose, initialize_config_dir
+from hydra.errors import ConfigCompositionException
+from omegaconf import OmegaConf
+
+from tbde.cli.configs import CONFIG_DIR
+from tbde.cli.evaluate import build_sweep
+from tbde.modules.config import ModelConfig
+from tbde.objectives.config import MADDPGConfig
+from tbde.training.config import TrainConfig, TrainerConfig
+from tbde.world import WorldConfig
+
+
+def typed(name: str, *overrides):
+    with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
+        return OmegaConf.to_object(compose(name, overrides=list(overrides)))
+
+
+def test_defaults_come_from_the_dataclasses():
+    cfg = typed("train")
+    assert isinstance(cfg, TrainConfig)
+    assert cfg.env == WorldConfig() and cfg.model == ModelConfig() and cfg.algo == MADDPGConfig()
+    assert cfg.trainer == TrainerConfig()
+
+
+@pytest.mark.parametrize("override, field", [
+    ("algo.lr_actor=abc", "algo.lr_actor"),
+    ("trainer.batch_size=1.5", "trainer.batch_size"),
+    ("env.n_robots=two", "env.n_robots"),
+    ("model.head.skip=maybe", "model.head.skip"),
+])
+def test_a_wrong_type_names_the_field(override, field):
+    with pytest.raises(ConfigCompositionException) as err:
+        typed("train", override)
+    assert field in str(err.value.__cause__)
+
+
+@pytest.mark.parametrize("override", ["algo.bogus=1", "trainer.lr=1", "model.critic.nope=1", "batch_size=8"])
+def test_an_unknown_key_is_refused(override):
+    with pytest.raises(ConfigCompositionException, match=override.split("=")[0].replace(".", r"\.")):
+        typed("train", override)
+
+
+@pytest.mark.parametrize("override, field", [
+    ("algo.lr_actor=-1", "algo.lr_actor"),
+    ("algo.tau=0", "algo.tau"),
+    ("algo.discount=hour", "algo.discount"),
+    ("trainer.slice_len=5", "trainer.slice_len"),
+    ("trainer.buffer_size=8", "trainer.buffer_size"),
+    ("collector.workers=3", "collector.frames_per_batch"),
+    ("model.d_model=30", "model.d_model"),
+    ("model.critic.linear_travel=true", "model.critic.linear_travel"),
+    ("logger.mode=cloud", "logger.mode"),
+    ("env.n_robots=9", "n_robots"),
+    ("map_size=8", "map_size"),
+])
+def test_a_value_out_of_range_names_the_field(override, field):
+    with pytest.raises(ValueError, match=field.replace(".", r"\.")):
+        typed("train", override)
+
+
+def test_the_algorithm_and_the_trainer_are_separate_groups():
+    cfg = typed("train", "preset=cpu_small")
+    assert cfg.trainer.updates_per_batch == 8 and cfg.trainer.max_minutes == 14
+    assert cfg.algo.discount == "time" and cfg.algo.lr_actor == pytest.approx(3e-4)
+    assert cfg.map_size == 64 and cfg.model.distances and cfg.model.critic.linear_travel
+
+
+def test_the_method_group_in_eval():
+    cfg = typed("eval", "method=assignment", "method.utility=cluster", "methods=[nearest_frontier]")
+    sweep = build_sweep(cfg)
+    assert sweep.methods == ("nearest_frontier", "assignment")
+    assert sweep.method_params["assignment"] == {"utility": "cluster", "weight": 0.1, "gain_coarse": 2}
+    with pytest.raises(ConfigCompositionException, match="method.bogus"):
+        typed("eval", "method=assignment", "method.bogus=1")
+    with pytest.raises(ConfigCompositionException):
+        typed("eval", "method=next_best_view", "method.lam=abc")
+
+
+def test_protocols_compose():
+    paper = typed("eval", "protocol=paper")
+    assert paper.n_maps == 100 and paper.runs == 10 and paper.team_sizes == [2, 3, 4]
+    assert typed("eval", "protocol=paper", "n_maps=3").n_maps == 3
+
+
+@pytest.mark.slow
+def test_explore_cli_runs_any_method_and_names_a_bad_field(tmp_path):
+    base = [sys.executable, "-m", "tbde.cli.explore", "map_size=64", "env.sensor_range_m=3"]
+    done = subprocess.run([*base, f"out={tmp_path / 'a'}", "method=assignment", "method.utility=cluster"],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert '"method": "assignment"' in done.stdout and (tmp_path / "a" / "final_map.png").is_file()
+    bad = subprocess.run([*base, f"out={tmp_path / 'b'}", "env.comm_range_m=far"], capture_output=True,
+                         text=True, timeout=120)
+    assert bad.returncode != 0 and "env.comm_range_m" in bad.stderr
