@@ -78,9 +78,9 @@ def main() -> None:
     actor.to(dev)
     critic.to(dev)
     n_params = {
-        "actor_per_robot": sum(p.numel() for p in actor.parameters()) // (1 if model["share_params"] else n),
+        "actor_per_robot": sum(p.numel() for p in actor.parameters()) // (1 if model.share_params else n),
         "critic_per_robot": sum(p.numel() for p in critic.parameters())
-        // (1 if model["share_params"] else n),
+        // (1 if model.share_params else n),
     }
 
     maps = [random_map(s, size=size) for s in range(3)]

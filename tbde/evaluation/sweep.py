@@ -280,6 +280,14 @@ def _write_rows(path: pathlib.Path, columns: list[str], rows: Iterable[dict], mo
         writer.writerows(rows)
 
 
+def _one_thread_per_worker() -> None:
+    """Each worker process runs one episode at a time: a learned policy gets one torch thread, so the
+    workers do not oversubscribe the cores (set in the worker, never in the caller's process)."""
+    import torch
+
+    torch.set_num_threads(1)
+
+
 def run_sweep(sweep: Sweep, out: str | os.PathLike, workers: int = 1, progress: bool = True) -> list[dict]:
     """Run every task not yet in `out`/results.csv; returns all result rows."""
     out = pathlib.Path(out)
@@ -329,7 +337,7 @@ def run_sweep(sweep: Sweep, out: str | os.PathLike, workers: int = 1, progress: 
             for task in todo:
                 record(*run_task(sweep, task))
         else:
-            with ProcessPoolExecutor(max_workers=workers) as pool:
+            with ProcessPoolExecutor(max_workers=workers, initializer=_one_thread_per_worker) as pool:
                 futures = [pool.submit(run_task, sweep, t) for t in todo]
                 for future in as_completed(futures):
                     record(*future.result())

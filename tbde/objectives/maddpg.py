@@ -71,6 +71,24 @@ class MADDPGLoss(LossModule):
     and detached diagnostics (``q_mean``, ``target_mean``, ``td_error``, ``logit_reg``).
     Optimise ``actor_network_params`` with ``loss_actor`` and ``value_network_params`` with
     ``loss_value`` (separate optimisers; the critic's gradient never reaches the actor).
+
+    Args:
+        actor: the policy (``tbde.modules.make_policy``), writing ("agents", "logits"/"action").
+        critic: the centralised critic (``tbde.modules.make_critic``), writing
+            ("agents", "state_action_value").
+        config: a `MADDPGConfig` (default: Table 1's values); ``**overrides`` replace its fields
+            (``gamma=0.9``) and are validated by it. ``loss.set_keys(reward=...)`` renames a key.
+
+    Examples:
+        >>> from tbde.modules.factory import build_actor_critic
+        >>> from tbde.modules.config import ModelConfig
+        >>> model = ModelConfig(d_model=16, n_layers=1, n_heads=2, mlp_hidden=[16], lstm_hidden=16)
+        >>> actor, critic = build_actor_critic(model, (40, 40), n_agents=2)
+        >>> loss = MADDPGLoss(actor, critic, gamma=0.9, value_estimator="td_lambda")
+        >>> loss.tensor_keys.reward
+        ('agents', 'reward')
+        >>> losses = loss(batch)  # batch: (B, T) slices from tbde.training.replay  # doctest: +SKIP
+        >>> (losses["loss_actor"] + losses["loss_value"]).backward()  # doctest: +SKIP
     """
 
     @dataclass
