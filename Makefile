@@ -1,11 +1,12 @@
 # Quick start: `make run` (set up + main job), `make test` (set up + lint + tests).
+# Quick loop while editing: `make test-fast` (lint + the tests not marked slow, under 30 s on 2 cores).
 PY ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 DEV_STAMP := $(VENV)/.installed-dev
 
-.PHONY: run explore test lint bench clean
+.PHONY: run explore test test-fast bench clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -27,9 +28,15 @@ run: $(STAMP)
 explore: $(STAMP)
 	$(BIN)/tbde-explore out=runs/explore
 
+# Everything (CI): lint, then every test, the slow ones included.
 test: $(DEV_STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest
+
+# The quick loop: lint, then all but the tests marked slow (end-to-end training, multi-process, CLI).
+test-fast: $(DEV_STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/python -m pytest -m "not slow"
 
 bench: $(STAMP)
 	$(BIN)/python bench/sim_speed.py

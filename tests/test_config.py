@@ -7,11 +7,8 @@ import subprocess
 import sys
 
 import pytest
-from hydra import compose, initialize_config_dir
 from hydra.errors import ConfigCompositionException
-from omegaconf import OmegaConf
 
-from tbde.cli.configs import CONFIG_DIR
 from tbde.cli.evaluate import build_sweep
 from tbde.modules.config import ModelConfig
 from tbde.objectives.config import MADDPGConfig
@@ -19,12 +16,12 @@ from tbde.training.config import TrainConfig, TrainerConfig
 from tbde.world import WorldConfig
 
 
-def typed(name: str, *overrides):
-    with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
-        return OmegaConf.to_object(compose(name, overrides=list(overrides)))
+@pytest.fixture
+def typed(compose_cfg):
+    return compose_cfg
 
 
-def test_defaults_come_from_the_dataclasses():
+def test_defaults_come_from_the_dataclasses(typed):
     cfg = typed("train")
     assert isinstance(cfg, TrainConfig)
     assert cfg.env == WorldConfig() and cfg.model == ModelConfig() and cfg.algo == MADDPGConfig()
@@ -37,14 +34,14 @@ def test_defaults_come_from_the_dataclasses():
     ("env.n_robots=two", "env.n_robots"),
     ("model.head.skip=maybe", "model.head.skip"),
 ])
-def test_a_wrong_type_names_the_field(override, field):
+def test_a_wrong_type_names_the_field(override, field, typed):
     with pytest.raises(ConfigCompositionException) as err:
         typed("train", override)
     assert field in str(err.value.__cause__)
 
 
 @pytest.mark.parametrize("override", ["algo.bogus=1", "trainer.lr=1", "model.critic.nope=1", "batch_size=8"])
-def test_an_unknown_key_is_refused(override):
+def test_an_unknown_key_is_refused(override, typed):
     with pytest.raises(ConfigCompositionException, match=override.split("=")[0].replace(".", r"\.")):
         typed("train", override)
 
@@ -62,19 +59,19 @@ def test_an_unknown_key_is_refused(override):
     ("env.n_robots=9", "n_robots"),
     ("map_size=8", "map_size"),
 ])
-def test_a_value_out_of_range_names_the_field(override, field):
+def test_a_value_out_of_range_names_the_field(override, field, typed):
     with pytest.raises(ValueError, match=field.replace(".", r"\.")):
         typed("train", override)
 
 
-def test_the_algorithm_and_the_trainer_are_separate_groups():
+def test_the_algorithm_and_the_trainer_are_separate_groups(typed):
     cfg = typed("train", "preset=cpu_small")
     assert cfg.trainer.updates_per_batch == 8 and cfg.trainer.max_minutes == 14
     assert cfg.algo.discount == "time" and cfg.algo.lr_actor == pytest.approx(3e-4)
     assert cfg.map_size == 64 and cfg.model.distances and cfg.model.critic.linear_travel
 
 
-def test_the_method_group_in_eval():
+def test_the_method_group_in_eval(typed):
     cfg = typed("eval", "method=assignment", "method.utility=cluster", "methods=[nearest_frontier]")
     sweep = build_sweep(cfg)
     assert sweep.methods == ("nearest_frontier", "assignment")
@@ -85,7 +82,7 @@ def test_the_method_group_in_eval():
         typed("eval", "method=next_best_view", "method.lam=abc")
 
 
-def test_protocols_compose():
+def test_protocols_compose(typed):
     paper = typed("eval", "protocol=paper")
     assert paper.n_maps == 100 and paper.runs == 10 and paper.team_sizes == [2, 3, 4]
     assert typed("eval", "protocol=paper", "n_maps=3").n_maps == 3

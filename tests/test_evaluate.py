@@ -17,20 +17,25 @@ from tbde.evaluation.report import ratio_rows, table_markdown
 from tbde.evaluation.sweep import CURVE_COLUMNS, RESULT_COLUMNS, read_rows, start_seed
 from tbde.world import ExplorationWorld, WorldConfig
 
-SMALL = WorldConfig(sensor_range_m=4.0, min_frontier_size=5)
 
+@pytest.fixture
+def small_sweep(small_world):
+    """``small_sweep(**overrides)``: two methods, one team of 2, two 100 x 100 maps, two runs each,
+    in the small world of conftest.py."""
 
-def small_sweep(**kw) -> Sweep:
-    args = dict(
-        methods=("nearest_frontier", "random_frontier"),
-        team_sizes=(2,),
-        comm_ranges_m=(5.0,),
-        maps=random_maps(2, 1_000_000, size=100),
-        runs=2,
-        world=SMALL,
-    )
-    args.update(kw)
-    return Sweep(**args)
+    def make(**kw) -> Sweep:
+        args = dict(
+            methods=("nearest_frontier", "random_frontier"),
+            team_sizes=(2,),
+            comm_ranges_m=(5.0,),
+            maps=random_maps(2, 1_000_000, size=100),
+            runs=2,
+            world=small_world(),
+        )
+        args.update(kw)
+        return Sweep(**args)
+
+    return make
 
 
 def rows_of(path: pathlib.Path) -> list[dict]:
@@ -38,7 +43,7 @@ def rows_of(path: pathlib.Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
-def test_sweep_writes_every_episode_once_with_the_columns(tmp_path):
+def test_sweep_writes_every_episode_once_with_the_columns(tmp_path, small_sweep):
     rows = run_sweep(small_sweep(), tmp_path, workers=1, progress=False)
     assert len(rows) == 2 * 2 * 2
     on_disk = rows_of(tmp_path / "results.csv")
@@ -59,7 +64,8 @@ def test_sweep_writes_every_episode_once_with_the_columns(tmp_path):
         assert np.all(np.diff(t) > 0) and np.all(np.diff(e) >= 0)
 
 
-def test_methods_are_paired_on_maps_and_starts(tmp_path):
+@pytest.mark.slow
+def test_methods_are_paired_on_maps_and_starts(tmp_path, small_sweep):
     run_sweep(small_sweep(), tmp_path, workers=1, progress=False)
     on_disk = rows_of(tmp_path / "results.csv")
     by_episode = {}
@@ -77,7 +83,8 @@ def test_methods_are_paired_on_maps_and_starts(tmp_path):
     assert np.array_equal(a.cells(), b.cells())
 
 
-def test_an_interrupted_sweep_resumes_without_repeating_or_losing_episodes(tmp_path, monkeypatch):
+def test_an_interrupted_sweep_resumes_without_repeating_or_losing_episodes(tmp_path, monkeypatch,
+                                                                           small_sweep):
     sweep = small_sweep()
     real = sweep_mod.run_task
     calls = []
@@ -110,7 +117,8 @@ def test_an_interrupted_sweep_resumes_without_repeating_or_losing_episodes(tmp_p
     assert len({(r["method"], r["map_id"], r["run"]) for r in curves}) == 8
 
 
-def test_parallel_sweep_matches_the_serial_one(tmp_path):
+@pytest.mark.slow
+def test_parallel_sweep_matches_the_serial_one(tmp_path, small_sweep):
     serial = run_sweep(small_sweep(), tmp_path / "a", workers=1, progress=False)
     parallel = run_sweep(small_sweep(), tmp_path / "b", workers=2, progress=False)
 
@@ -120,7 +128,7 @@ def test_parallel_sweep_matches_the_serial_one(tmp_path):
     assert strip(serial) == strip(parallel)
 
 
-def test_resuming_with_other_settings_is_refused_but_a_sweep_can_grow(tmp_path):
+def test_resuming_with_other_settings_is_refused_but_a_sweep_can_grow(tmp_path, small_sweep):
     run_sweep(small_sweep(runs=1), tmp_path, workers=1, progress=False)
     with pytest.raises(SweepError, match="other settings"):
         run_sweep(small_sweep(runs=1, world=WorldConfig(sensor_range_m=5.0)), tmp_path, progress=False)
@@ -132,7 +140,8 @@ def test_resuming_with_other_settings_is_refused_but_a_sweep_can_grow(tmp_path):
     assert len(rows_of(tmp_path / "results.csv")) == 12
 
 
-def test_table_has_the_paper_layout_and_figures(tmp_path):
+@pytest.mark.slow
+def test_table_has_the_paper_layout_and_figures(tmp_path, small_sweep):
     rows = run_sweep(small_sweep(team_sizes=(2, 3)), tmp_path, workers=2, progress=False)
     files = write_report(rows, read_rows(tmp_path / "curves.csv", CURVE_COLUMNS), tmp_path)
     text = (tmp_path / "table.md").read_text()
@@ -174,7 +183,7 @@ def test_paired_ratio_is_computed_per_episode():
     assert "| time / nearest_frontier | distance / nearest_frontier | time / x | distance / x |" in two
 
 
-def test_bad_input_fails_before_any_episode(tmp_path, monkeypatch):
+def test_bad_input_fails_before_any_episode(tmp_path, monkeypatch, small_sweep, map_folder):
     monkeypatch.setattr(sweep_mod, "run_task", lambda *a: pytest.fail("an episode ran"))
     with pytest.raises(ValueError, match="no_such_method"):
         run_sweep(small_sweep(methods=("nearest_frontier", "no_such_method")), tmp_path / "a", progress=False)
@@ -194,26 +203,23 @@ def test_bad_input_fails_before_any_episode(tmp_path, monkeypatch):
     (bad / "broken.png").write_text("not an image")
     with pytest.raises(SweepError, match="broken.png"):
         folder_maps(bad)
-    tiny = tmp_path / "tiny"
-    tiny.mkdir()
     img = np.zeros((30, 30), np.uint8)
     img[10:14, 10:14] = 255  # room for a few robot centres only
-    cv2.imwrite(str(tiny / "closet.png"), img)
+    tiny = map_folder("tiny", closet=img)
     with pytest.raises(SweepError, match="closet.png cannot hold a team of 8"):
         run_sweep(small_sweep(team_sizes=(8,), maps=folder_maps(tiny)), tmp_path / "c", progress=False)
 
 
-def test_map_folder_sweep(tmp_path):
-    maps = tmp_path / "maps"
-    maps.mkdir()
+def test_map_folder_sweep(tmp_path, small_sweep, map_folder):
     img = np.full((80, 80), 255, np.uint8)
     img[0, :] = img[-1, :] = img[:, 0] = img[:, -1] = 0
     img[30:50, 30:50] = 0
-    cv2.imwrite(str(maps / "room.png"), img)
+    maps = map_folder("maps", room=img)
     rows = run_sweep(small_sweep(maps=folder_maps(maps), runs=1), tmp_path / "out", progress=False)
     assert {r["map_id"] for r in rows} == {"room.png"}
 
 
+@pytest.mark.slow
 def test_cli_small_run(tmp_path):
     out = tmp_path / "cli"
     cmd = [

@@ -242,6 +242,7 @@ def test_observations_are_compact(capsys):
 
 
 # ----------------------------------------------------------------------------- batched, collectors
+@pytest.mark.slow
 def test_parallel_env():
     make = functools.partial(ExplorationEnv, small_map(), cfg(), 0)
     penv = ParallelEnv(2, make, mp_start_method="fork")
@@ -294,6 +295,7 @@ def start_method(method: str):
         mp.set_start_method(previous, force=True)
 
 
+@pytest.mark.slow
 def test_multi_sync_collector():
     # policy_factory: under spawn a policy instance without parameters fails to reach the workers
     # (torch cannot share its empty storage); a factory builds one in each worker.

@@ -10,7 +10,8 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tbde.world.maps import GridMap, MapError, default_n_obstacles, load_map, random_map, save_map
+from tbde.world.map_files import load_map, save_map
+from tbde.world.maps import GridMap, MapError, default_n_obstacles, random_map
 
 
 def _wall_cells(size: int) -> int:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -33,8 +34,13 @@ from tbde.world.world import ExplorationWorld, RobotView
 
 NAMES = sorted(CLASSICAL_METHODS)
 COORDINATED = ["next_best_view", "planning_based", "coordinated_utility", "assignment"]
-# 120 x 120 maps (12 m): a 4 m LiDAR leaves something to explore; 5-cell clusters still count
-SMALL = dict(sensor_range_m=4.0, min_frontier_size=5, start_spread_m=None)
+
+
+@pytest.fixture
+def world_config(small_world):
+    """``world_config(**overrides)``: the small world of conftest.py (120 x 120 maps, 12 m: a 4 m LiDAR
+    leaves something to explore; 5-cell clusters still count), the team placed anywhere."""
+    return functools.partial(small_world, start_spread_m=None)
 
 
 class Checked(Method):
@@ -73,13 +79,14 @@ def decisions(world: ExplorationWorld, method: Method, max_steps: int = 400):
 
 
 # ---------------------------------------------------------------- episodes
+@pytest.mark.slow
 @pytest.mark.parametrize("name", NAMES)
-def test_every_method_completes_episodes(name):
+def test_every_method_completes_episodes(name, world_config, small_map):
     for n_robots in (2, 3, 4):
         for comm in (5.0, 8.0):
             for seed in (0, 1):
-                config = WorldConfig(n_robots=n_robots, comm_range_m=comm, **SMALL)
-                world = ExplorationWorld(random_map(seed, size=120), config, seed=seed + 10 * n_robots)
+                config = world_config(n_robots=n_robots, comm_range_m=comm)
+                world = ExplorationWorld(small_map(seed), config, seed=seed + 10 * n_robots)
                 method = Checked(make_method(name))
                 m = run_episode(world, method)
                 assert m.completed and not m.truncated, (name, n_robots, comm, seed, m.summary())
@@ -87,6 +94,7 @@ def test_every_method_completes_episodes(name):
                 assert method.calls == m.decisions
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", NAMES)
 def test_every_method_completes_a_paper_sized_episode(name):
     world = ExplorationWorld(random_map(3), WorldConfig(n_robots=2, comm_range_m=5.0), seed=3)
@@ -100,10 +108,10 @@ def test_every_method_completes_a_paper_sized_episode(name):
     ("coordinated_utility", {"discount": "multiply"}),
     ("assignment", {"utility": "cluster"}),
 ])
-def test_method_variants_complete_episodes(name, params):
+def test_method_variants_complete_episodes(name, params, world_config, small_map):
     for seed in (0, 1):
-        config = WorldConfig(n_robots=3, comm_range_m=5.0, **SMALL)
-        m = run_episode(ExplorationWorld(random_map(seed, size=120), config, seed=seed),
+        config = world_config(n_robots=3, comm_range_m=5.0)
+        m = run_episode(ExplorationWorld(small_map(seed), config, seed=seed),
                         Checked(make_method(name, **params)))
         # Completed: the world found no reachable frontier cluster of min_frontier_size cells
         # left. What is left on a 12 m map with a 4 m LiDAR (pockets whose frontier clusters are
@@ -113,9 +121,9 @@ def test_method_variants_complete_episodes(name, params):
 
 
 @pytest.mark.parametrize("name", NAMES)
-def test_same_seed_same_metrics(name):
-    grid = random_map(4, size=120)
-    config = WorldConfig(n_robots=3, comm_range_m=5.0, **SMALL)
+def test_same_seed_same_metrics(name, world_config, small_map):
+    grid = small_map(4)
+    config = world_config(n_robots=3, comm_range_m=5.0)
     method = make_method(name)
     runs = []
     for new in (False, False, True):  # the same instance twice (reset clears it), then a new one
@@ -126,9 +134,9 @@ def test_same_seed_same_metrics(name):
         assert np.array_equal(progress, runs[0][1])
 
 
-def test_random_frontier_seeds():
-    grid = random_map(2, size=120)
-    config = WorldConfig(n_robots=2, **SMALL)
+def test_random_frontier_seeds(world_config, small_map):
+    grid = small_map(2)
+    config = world_config(n_robots=2)
     a = run_episode(ExplorationWorld(grid, config, seed=1), RandomFrontier(seed=1)).summary()
     b = run_episode(ExplorationWorld(grid, config, seed=1), RandomFrontier(seed=2)).summary()
     assert a != b
@@ -162,13 +170,13 @@ STATE = ("_path", "_path_len", "_path_idx", "_seg_prog", "_goal", "_maps", "_hea
 
 
 @pytest.mark.parametrize("name", NAMES)
-def test_choice_depends_only_on_the_robot_view(name):
+def test_choice_depends_only_on_the_robot_view(name, world_config, small_map):
     """Scrambling the teammates' true state in the world leaves a choice from the same view alone;
     changing only the view's teammate information changes it (for the coordinated methods)."""
     rng = np.random.default_rng(0)
     method = make_method(name)
-    config = WorldConfig(n_robots=3, comm_range_m=5.0, **SMALL)
-    world = ExplorationWorld(random_map(6, size=120), config, seed=6)
+    config = world_config(n_robots=3, comm_range_m=5.0)
+    world = ExplorationWorld(small_map(6), config, seed=6)
     changed_fresh = changed_heard = checked = 0
     for view, fresh, _ in decisions(world, NearestFrontier()):
         method.reset(world.n)
@@ -211,11 +219,11 @@ def test_choice_depends_only_on_the_robot_view(name):
 
 @pytest.mark.parametrize("method_cls", [CoordinatedUtility, Assignment])
 @pytest.mark.parametrize("n_robots,comm", [(2, 5.0), (3, math.inf), (4, 8.0)])
-def test_robots_in_contact_choose_distinct_targets(method_cls, n_robots, comm):
+def test_robots_in_contact_choose_distinct_targets(method_cls, n_robots, comm, world_config, small_map):
     rounds = 0
     for seed in (0, 1):
-        world = ExplorationWorld(random_map(seed, size=120), WorldConfig(n_robots=n_robots, comm_range_m=comm,
-                                                                         **SMALL), seed=seed)
+        config = world_config(n_robots=n_robots, comm_range_m=comm)
+        world = ExplorationWorld(small_map(seed), config, seed=seed)
         for view, fresh, choice in decisions(world, method_cls()):
             if fresh and len(view.targets) > len(set(fresh.values())):
                 assert choice not in fresh.values()
@@ -224,19 +232,25 @@ def test_robots_in_contact_choose_distinct_targets(method_cls, n_robots, comm):
 
 
 # ------------------------------------------------------------- planning based
-def first_view(n_robots: int = 2, min_targets: int = 2) -> RobotView:
-    """The first view of an episode start with at least `min_targets` targets."""
-    config = WorldConfig(n_robots=n_robots, **SMALL)
-    for seed in range(20):
-        world = ExplorationWorld(random_map(seed, size=120), config, seed=seed)
-        world.reset()
-        view = world.view(world.asking[0])
-        if len(view.targets) >= min_targets:
-            return view
-    raise AssertionError("no start with enough targets")
+@pytest.fixture
+def first_view(world_config, small_map):
+    """``first_view(n_robots, min_targets)``: the first view of an episode start with at least
+    `min_targets` targets."""
+
+    def make(n_robots: int = 2, min_targets: int = 2) -> RobotView:
+        config = world_config(n_robots=n_robots)
+        for seed in range(20):
+            world = ExplorationWorld(small_map(seed), config, seed=seed)
+            world.reset()
+            view = world.view(world.asking[0])
+            if len(view.targets) >= min_targets:
+                return view
+        raise AssertionError("no start with enough targets")
+
+    return make
 
 
-def test_prediction_of_an_out_of_range_teammate_moves_toward_its_last_goal():
+def test_prediction_of_an_out_of_range_teammate_moves_toward_its_last_goal(first_view):
     view = first_view()
     start, goal = np.array([20, 20]), np.array([20, 60])  # 40 cells = 4 m at 1 m/s: eta 4 s
     mate = Teammate(1, start, goal, 0.0, in_contact=False, fresh=False)
@@ -262,14 +276,14 @@ def test_prediction_of_an_out_of_range_teammate_moves_toward_its_last_goal():
     assert np.array_equal(p.position, goal)
 
 
-def test_in_contact_teammates_are_where_they_are_heard():
+def test_in_contact_teammates_are_where_they_are_heard(first_view):
     view = first_view(n_robots=3)
     for m in teammates(view, {}):
         p = predict_teammate(view, m)
         assert np.array_equal(p.position, m.cell) or not m.in_contact
 
 
-def test_planning_based_avoids_the_area_a_teammate_heads_for():
+def test_planning_based_avoids_the_area_a_teammate_heads_for(first_view):
     view = first_view()
     method = PlanningBased()
     best = method.choose(view, {})
@@ -285,9 +299,9 @@ def test_planning_based_avoids_the_area_a_teammate_heads_for():
 
 
 # ------------------------------------------------------------ information gain
-def test_information_gain_matches_the_lidar_exactly_at_full_resolution():
-    grid = random_map(8, size=120)
-    world = ExplorationWorld(grid, WorldConfig(n_robots=2, **SMALL), seed=8)
+def test_information_gain_matches_the_lidar_exactly_at_full_resolution(world_config, small_map):
+    grid = small_map(8)
+    world = ExplorationWorld(grid, world_config(n_robots=2), seed=8)
     world.reset()
     for _ in range(5):
         world.step(NearestFrontier().goals(world))

@@ -46,6 +46,7 @@ def make_obs(batch=(1,), n=2, h=24, w=24, seed=0):
                       batch_size=batch)
 
 
+@pytest.mark.slow
 def test_paper_sizes_one_forward():
     torch.manual_seed(0)
     td = make_obs(h=222, w=222)

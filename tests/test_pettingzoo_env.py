@@ -12,9 +12,9 @@ from pettingzoo.test.state_test import test_parallel_env as pettingzoo_state_tes
 from tbde.envs.keys import AGENT_OBS, REWARD_TERM_NAMES, STATE_ENTRIES
 from tbde.envs.observation import observe
 from tbde.envs.pettingzoo_env import MultiRobotExplorationParallelEnv
-from tbde.world import WorldConfig, random_map
+from tbde.world import WorldConfig
 
-SIZE = 40
+SIZE = 40  # the tiny maps of conftest.py
 KW = {"map_size": SIZE, "sensor_range_m": 1.5}
 
 
@@ -80,7 +80,7 @@ def test_parallel_api_test_passes(n, distances):
     assert env.observation_space("robot_0") is not env.observation_space("robot_1")  # seeded separately
 
 
-def test_constructor_rejects_bad_input_naming_it():
+def test_constructor_rejects_bad_input_naming_it(tiny_map):
     with pytest.raises(TypeError, match="n_robot"):
         MultiRobotExplorationParallelEnv(map_seed=0, n_robot=2, **KW)
     with pytest.raises(ValueError, match="invalid_action"):
@@ -88,9 +88,8 @@ def test_constructor_rejects_bad_input_naming_it():
     with pytest.raises(ValueError, match="n_robots"):
         make_env(n=0)
     with pytest.raises(ValueError, match="at most one of"):
-        MultiRobotExplorationParallelEnv(random_map(0, size=SIZE), map_seed=0)
-    env = MultiRobotExplorationParallelEnv(random_map(0, size=SIZE), WorldConfig(n_robots=3),
-                                           sensor_range_m=1.5)
+        MultiRobotExplorationParallelEnv(tiny_map(0), map_seed=0)
+    env = MultiRobotExplorationParallelEnv(tiny_map(0), WorldConfig(n_robots=3), sensor_range_m=1.5)
     assert env.possible_agents == ["robot_0", "robot_1", "robot_2"] and env.config.sensor_range_m == 1.5
     with pytest.raises(RuntimeError, match="reset"):
         env.step({})

@@ -7,12 +7,9 @@ import pathlib
 import numpy as np
 import pytest
 import torch
-from hydra import compose, initialize_config_dir
-from omegaconf import OmegaConf
 from tensordict import TensorDict
 from torchrl.envs import Compose, InitTracker, TransformedEnv
 
-import tbde.cli.configs  # noqa: F401  (registers the config schemas)
 from tbde.envs.torchrl_env import ExplorationEnv
 from tbde.methods.episode import run_episode
 from tbde.methods.tbde_net import PolicyMethod
@@ -29,51 +26,61 @@ from tbde.training.replay import (
     unpack_mask,
 )
 from tbde.training.trainer import Trainer, TrainingError, train
-from tbde.world import WorldConfig, random_map
 from tbde.world.world import ExplorationWorld
 
-CONFIGS = str(pathlib.Path(__file__).resolve().parents[1] / "configs")
-SIZE = 40
+SIZE = 40  # the tiny maps of conftest.py and of the smoke preset
 
 
-def tiny_cfg(out, *overrides):
-    with initialize_config_dir(config_dir=CONFIGS, version_base="1.3"):
-        return OmegaConf.to_object(compose("train", overrides=["preset=smoke", f"out={out}", *overrides]))
+@pytest.fixture
+def tiny_models(tiny_cfg):
+    """``tiny_models(encoder, memory, share_params, n, distances)``: ((actor, critic), model config)
+    of the smoke preset's model for the tiny maps."""
+
+    def make(encoder="transformer", memory="lstm", share_params=False, n=2, distances=False):
+        extra = SMALL_EXTENSIONS[:3] if distances else []
+        cfg = tiny_cfg(
+            "unused", f"model.encoder={encoder}", f"model.memory={memory}",
+            f"model.share_params={share_params}", *extra,
+        )
+        return build_actor_critic(cfg.model, (SIZE, SIZE), n), cfg.model
+
+    return make
 
 
-def tiny_models(encoder="transformer", memory="lstm", share_params=False, n=2, distances=False):
-    extra = SMALL_EXTENSIONS[:3] if distances else []
-    cfg = tiny_cfg(
-        "unused", f"model.encoder={encoder}", f"model.memory={memory}", f"model.share_params={share_params}",
-        *extra,
-    )
-    return build_actor_critic(cfg.model, (SIZE, SIZE), n), cfg.model
+@pytest.fixture
+def filled_buffer(tiny_maps, tiny_world):
+    """``filled_buffer(actor, ...)``: a replay buffer filled by a real rollout of ``actor`` on the
+    tiny maps."""
+
+    def make(actor, n_steps=40, seed=0, n=2, slice_len=4, batch=8):
+        torch.manual_seed(seed)
+        env = ExplorationEnv(tiny_maps, tiny_world(n_robots=n), seed=seed, distances=uses_distances(actor))
+        transforms = [InitTracker()]
+        if find_lstm(actor) is not None:
+            transforms.append(primer(actor, n))
+        env = TransformedEnv(env, Compose(*transforms))
+        data = env.rollout(n_steps, actor, break_when_any_done=False)
+        rb = make_replay_buffer(256, batch, slice_len, (SIZE, SIZE), seed=seed)
+        rb.extend(mark_segments(data))
+        return rb
+
+    return make
 
 
-def filled_buffer(actor, n_steps=40, seed=0, n=2, slice_len=4, batch=8):
-    """A replay buffer filled by a real rollout of ``actor`` on the tiny maps."""
-    torch.manual_seed(seed)
-    maps = [random_map(s, size=SIZE) for s in range(2)]
-    env = ExplorationEnv(maps, WorldConfig(n_robots=n, sensor_range_m=1.5), seed=seed,
-                         distances=uses_distances(actor))
-    transforms = [InitTracker()]
-    if find_lstm(actor) is not None:
-        transforms.append(primer(actor, n))
-    env = TransformedEnv(env, Compose(*transforms))
-    data = env.rollout(n_steps, actor, break_when_any_done=False)
-    rb = make_replay_buffer(256, batch, slice_len, (SIZE, SIZE), seed=seed)
-    rb.extend(mark_segments(data))
-    return rb
+@pytest.fixture
+def rollout_batch(filled_buffer):
+    """``rollout_batch(actor, **kwargs)``: a (B, T) batch whose slices are all full length (so that
+    every term is exercised)."""
 
+    def make(actor, **kwargs):
+        rb = filled_buffer(actor, **kwargs)
+        for _ in range(50):
+            batch = rb.sample()
+            if batch["collector", "mask"].all():
+                return batch
+        raise AssertionError("no full-length batch in 50 samples")
 
-def rollout_batch(actor, **kwargs):
-    """A (B, T) batch whose slices are all full length (so that every term is exercised)."""
-    rb = filled_buffer(actor, **kwargs)
-    for _ in range(50):
-        batch = rb.sample()
-        if batch["collector", "mask"].all():
-            return batch
-    raise AssertionError("no full-length batch in 50 samples")
+    return make
 
 
 # ------------------------------------------------------------------ pieces
@@ -114,7 +121,7 @@ def test_gumbel_softmax_st_is_a_masked_one_hot_with_gradient():
     assert (logits.grad[~mask] == 0).all()
 
 
-def test_replay_slices_stay_in_one_segment():
+def test_replay_slices_stay_in_one_segment(tiny_models, filled_buffer):
     (actor, _), _ = tiny_models()
     rb = filled_buffer(actor, n_steps=60)
     lengths = []
@@ -166,15 +173,15 @@ def test_memory_per_transition_is_compact():
 @pytest.mark.parametrize(
     "encoder,memory,share,distances",
     [
-        ("transformer", "lstm", False, False),
-        ("transformer", "none", True, False),
-        ("cnn", "lstm", True, False),
-        ("cnn", "none", False, False),
-        ("transformer", "lstm", False, True),
-        ("cnn", "none", True, True),
+        ("transformer", "lstm", False, False),  # the default model: in the quick loop
+        pytest.param("transformer", "none", True, False, marks=pytest.mark.slow),
+        pytest.param("cnn", "lstm", True, False, marks=pytest.mark.slow),
+        pytest.param("cnn", "none", False, False, marks=pytest.mark.slow),
+        pytest.param("transformer", "lstm", False, True, marks=pytest.mark.slow),
+        pytest.param("cnn", "none", True, True, marks=pytest.mark.slow),
     ],
 )
-def test_every_combination_trains_one_step(encoder, memory, share, distances):
+def test_every_combination_trains_one_step(encoder, memory, share, distances, tiny_models, rollout_batch):
     (actor, critic), _ = tiny_models(encoder, memory, share, distances=distances)
     loss = MADDPGLoss(actor, critic)
     batch = rollout_batch(actor)
@@ -191,7 +198,7 @@ def test_every_combination_trains_one_step(encoder, memory, share, distances):
         assert any("out.weight" in k and k.startswith("actor_network_params") for k in changed)
 
 
-def test_non_acting_agents_are_masked_out():
+def test_non_acting_agents_are_masked_out(tiny_models, rollout_batch):
     (actor, critic), _ = tiny_models()  # one policy and one critic per robot
     loss = MADDPGLoss(actor, critic)
     batch = rollout_batch(actor)
@@ -222,7 +229,7 @@ def _next_q(loss, batch):
     return loss._critic(nxt, a, loss.target_value_network_params)
 
 
-def test_targets_td0_and_td_lambda():
+def test_targets_td0_and_td_lambda(tiny_models, rollout_batch):
     (actor, critic), _ = tiny_models()
     td0 = MADDPGLoss(actor, critic, gamma=0.9, reward_scale=1.0)
     lam1 = MADDPGLoss(actor, critic, gamma=0.9, value_estimator="td_lambda", lmbda=1.0, reward_scale=1.0)
@@ -252,8 +259,9 @@ SMALL_EXTENSIONS = ["model.distances=true", "model.head.skip=true", "model.criti
                     "algo.discount=time"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("extensions", [[], SMALL_EXTENSIONS])
-def test_tiny_run_end_to_end(tmp_path, extensions):
+def test_tiny_run_end_to_end(tmp_path, extensions, tiny_cfg):
     out = tmp_path / "run"
     summary = train(tiny_cfg(out, *extensions), out)
     assert summary["episodes"] == 4 and summary["updates"] > 0
@@ -276,7 +284,8 @@ def test_tiny_run_end_to_end(tmp_path, extensions):
     assert all((w != 0).any() for w in travel), "the linear travel weights start at 0 and must learn"
 
 
-def test_resume_and_mismatch_errors(tmp_path):
+@pytest.mark.slow
+def test_resume_and_mismatch_errors(tmp_path, tiny_cfg):
     out = tmp_path / "run"
     train(tiny_cfg(out, "trainer.episodes=2", "checkpoint.replay_buffer=true"), out)
     last = out / "checkpoints" / "last.pt"
@@ -299,7 +308,8 @@ def test_resume_and_mismatch_errors(tmp_path):
     assert resumed["counters"]["updates"] > load_checkpoint(last)["counters"]["updates"]
 
 
-def test_nan_loss_stops_and_keeps_the_last_good_checkpoint(tmp_path, monkeypatch):
+@pytest.mark.slow
+def test_nan_loss_stops_and_keeps_the_last_good_checkpoint(tmp_path, monkeypatch, tiny_cfg):
     out = tmp_path / "run"
     calls = {"n": 0}
     forward = MADDPGLoss.forward
@@ -321,7 +331,8 @@ def test_nan_loss_stops_and_keeps_the_last_good_checkpoint(tmp_path, monkeypatch
     assert all(torch.isfinite(v).all() for v in good["actor"].values() if v.is_floating_point())
 
 
-def test_wandb_offline_writes_locally(tmp_path, monkeypatch):
+@pytest.mark.slow
+def test_wandb_offline_writes_locally(tmp_path, monkeypatch, tiny_cfg):
     monkeypatch.setenv("WANDB_SILENT", "true")
     monkeypatch.delenv("WANDB_API_KEY", raising=False)
     out = tmp_path / "run"
@@ -340,7 +351,8 @@ def test_wandb_offline_writes_locally(tmp_path, monkeypatch):
     assert runs and any(p.suffix == ".wandb" for p in runs[0].iterdir())
 
 
-def test_same_seed_repeats_the_run(tmp_path):
+@pytest.mark.slow
+def test_same_seed_repeats_the_run(tmp_path, tiny_cfg):
     """Episodes, losses and Q values repeat exactly (only the wall-clock column differs)."""
     tables = []
     for name in ("a", "b"):
@@ -352,9 +364,8 @@ def test_same_seed_repeats_the_run(tmp_path):
     assert tables[0] == tables[1] and len(tables[0]) == 5
 
 
-def test_small_preset_builds_with_its_extensions():
-    with initialize_config_dir(config_dir=CONFIGS, version_base="1.3"):
-        cfg = OmegaConf.to_object(compose("train", overrides=["preset=cpu_small"]))
+def test_small_preset_builds_with_its_extensions(compose_cfg):
+    cfg = compose_cfg("train", "preset=cpu_small")
     actor, critic = build_actor_critic(cfg.model, (cfg.map_size,) * 2, cfg.env.n_robots)
     assert uses_distances(actor) and any(isinstance(m, SkipHead) for m in actor.modules())
     assert ("agents", "observation", "target_distance") in critic.in_keys
@@ -362,7 +373,7 @@ def test_small_preset_builds_with_its_extensions():
     assert cfg.algo.discount == "time"
 
 
-def test_bad_training_config_is_named():
+def test_bad_training_config_is_named(tiny_cfg):
     with pytest.raises(ValueError, match="trainer.slice_len"):
         Trainer(tiny_cfg("unused", "trainer.slice_len=3"), pathlib.Path("unused"))
     with pytest.raises(ValueError, match="model.encoder"):
@@ -375,11 +386,11 @@ def test_bad_training_config_is_named():
 
 # ------------------------------------------------------------------ the learned method
 @pytest.mark.parametrize("distances", [False, True])
-def test_policy_method_replays_the_env_episode(distances):
+def test_policy_method_replays_the_env_episode(distances, tiny_models, tiny_map, tiny_world):
     """Driving the world with PolicyMethod takes the same decisions as the env + actor."""
     (actor, _), _ = tiny_models(distances=distances)
-    grid = random_map(3, size=SIZE)
-    cfg = WorldConfig(n_robots=2, sensor_range_m=1.5)
+    grid = tiny_map(3)
+    cfg = tiny_world(n_robots=2)
     env = TransformedEnv(ExplorationEnv(grid, cfg, seed=5, distances=distances),
                          Compose(InitTracker(), primer(actor, 2)))
     from tensordict.nn import InteractionType, set_interaction_type
@@ -394,7 +405,8 @@ def test_policy_method_replays_the_env_episode(distances):
     assert m.time_s == pytest.approx(env_metrics.time_s)
 
 
-def test_tbde_net_in_tbde_eval(tmp_path):
+@pytest.mark.slow
+def test_tbde_net_in_tbde_eval(tmp_path, tiny_cfg, tiny_world):
     out = tmp_path / "run"
     train(tiny_cfg(out, "trainer.episodes=2", "eval.every_episodes=0"), out)
     ckpt = out / "checkpoints" / "last.pt"
@@ -407,7 +419,7 @@ def test_tbde_net_in_tbde_eval(tmp_path):
             comm_ranges_m=(5.0,),
             maps=random_maps(2, 500, SIZE),
             runs=1,
-            world=WorldConfig(sensor_range_m=1.5),
+            world=tiny_world(),
             method_params={"tbde_net": {"checkpoint": str(ckpt)}},
         )
 
@@ -419,7 +431,8 @@ def test_tbde_net_in_tbde_eval(tmp_path):
         PolicyMethod(checkpoint=str(tmp_path / "missing.pt"))
 
 
-def test_multisync_collector_workers(tmp_path):
+@pytest.mark.slow
+def test_multisync_collector_workers(tmp_path, tiny_cfg):
     out = tmp_path / "run"
     summary = train(
         tiny_cfg(
@@ -432,6 +445,6 @@ def test_multisync_collector_workers(tmp_path):
     assert (out / "checkpoints" / "last.pt").is_file()
 
 
-def test_unknown_config_group_option_is_named():
+def test_unknown_config_group_option_is_named(tiny_cfg):
     with pytest.raises(Exception, match="nonexistent"):
         tiny_cfg("unused", "model=nonexistent")

@@ -28,10 +28,10 @@ def agrees_with_truth(known: np.ndarray, truth: np.ndarray) -> bool:
 
 
 @pytest.mark.parametrize("n_robots,comm", [(1, 5.0), (2, 5.0), (3, math.inf), (4, 8.0)])
-def test_invariants_over_random_episodes(n_robots, comm):
+def test_invariants_over_random_episodes(n_robots, comm, small_map):
     config = WorldConfig(n_robots=n_robots, comm_range_m=comm)
     for seed in range(3):
-        grid = random_map(seed, size=120)
+        grid = small_map(seed)
         world = ExplorationWorld(grid, config, seed=seed)
         world.reset()
         truth = grid.occupied
@@ -66,12 +66,14 @@ def test_invariants_over_random_episodes(n_robots, comm):
         assert max(m.robot_distance_m) <= m.time_s * config.speed_mps + 1e-6
 
 
+@pytest.mark.slow
 def test_default_world_on_paper_maps_reaches_99_percent():
     for seed in range(4):
         m = run_episode(ExplorationWorld(random_map(seed), WorldConfig(), seed=seed), NearestFrontier())
         assert m.completed and m.coverage >= 0.99, (seed, m.summary())
 
 
+@pytest.mark.slow
 def test_same_seed_reproduces_the_episode_exactly():
     grid = random_map(7)
     runs = []
@@ -143,6 +145,7 @@ def test_robots_remember_what_they_heard_after_leaving_range():
     assert heard_at_start.tolist() == [30, 160]
 
 
+@pytest.mark.slow
 def test_robots_without_communication_scan_more_of_the_same_space():
     # Robots that never share maps re-explore each other's areas: more overlap on average.
     nf = NearestFrontier()
@@ -203,6 +206,7 @@ def test_default_time_cap_scales_with_map_area():
     assert ExplorationWorld(big, WorldConfig(max_time_s=50.0), seed=0).max_time_s == 50.0
 
 
+@pytest.mark.slow
 def test_time_cap_ends_the_episode_even_when_a_robot_asks_on_its_last_tick():
     # Regression: a goal request on the final tick used to hide the cap, and the next step
     # ran past the end of the per-tick buffers.
@@ -214,9 +218,9 @@ def test_time_cap_ends_the_episode_even_when_a_robot_asks_on_its_last_tick():
         assert world.time_s == pytest.approx(ticks * 0.1)
 
 
-def test_paper_pipeline_episodes_always_end():
+def test_paper_pipeline_episodes_always_end(small_map):
     for seed in range(2):
-        world = ExplorationWorld(random_map(seed, size=120),
+        world = ExplorationWorld(small_map(seed),
                                  WorldConfig(frontier_pipeline="paper", max_time_s=120.0), seed=seed)
         m = run_episode(world, NearestFrontier())
         assert m.completed or m.truncated
