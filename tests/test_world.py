@@ -423,3 +423,31 @@ def test_start_spread_deploys_the_team_together():
         WorldConfig(start_spread_m=-1.0)
     with pytest.raises(ConfigError, match="completion_coverage"):
         WorldConfig(completion_coverage=1.5)
+
+
+def test_time_reward_return_is_minus_the_exploration_time(small_map):
+    """kind=time: the return is -time + the completion bonus (+ the shaping potential's change)."""
+
+    for shaping in (0.0, 50.0):
+        reward = RewardWeights(kind="time", shaping=shaping, completion=10.0)
+        world = ExplorationWorld(small_map(2), WorldConfig(n_robots=2, sensor_range_m=4.0, reward=reward),
+                                 seed=4)
+        world.reset()
+        start = world.coverage()
+        total = 0.0
+        while not world.done:
+            result = world.step({i: int(world.targets(i).cells[world.targets(i).nearest()])
+                                 for i in world.asking})
+            total += result.reward
+            assert result.reward_terms["repeat"] == 0.0 and result.reward_terms["decision"] == 0.0
+        m = world.metrics()
+        expected = -m.time_s + 10.0 * m.completed + shaping * (world.coverage() - start)
+        assert total == pytest.approx(expected, abs=1e-6)
+
+
+def test_a_bad_reward_kind_is_named():
+
+    with pytest.raises(ConfigError, match="reward.kind"):
+        RewardWeights(kind="area")
+    with pytest.raises(ConfigError, match="reward.shaping_gamma"):
+        RewardWeights(kind="time", shaping_gamma=0.0)

@@ -27,25 +27,41 @@ def one_of(field: str, value, choices) -> None:
     need(value in choices, field, f"one of {list(choices)}", value)
 
 
+REWARD_KINDS = ("paper", "time")
+
+
 @dataclass
 class RewardWeights:
-    """Weights of the paper's reward terms (section 4.2); the reward is
+    """The team reward of a decision step.
 
-    new_area * m2_new - repeat_area * m2_repeat - time * seconds - decision * decisions
-    + completion * [the team finished].
+    ``kind="paper"`` (section 4.2): new_area * m2_new - repeat_area * m2_repeat - time * seconds
+    - decision * decisions + completion * [the team finished].
+
+    ``kind="time"``: - time * seconds + completion * [the team finished] + potential-based shaping
+    (Ng et al. 1999, which keeps the optimal policy): shaping * (shaping_gamma ** seconds * phi' - phi),
+    phi the explored fraction of the free space. The return is then the exploration time (plus
+    constants), which is what the methods are compared on; new_area, repeat_area and decision
+    are not used.
     """
 
+    kind: str = "paper"
     new_area: float = 1.0
     repeat_area: float = 1.0
     time: float = 1.0
     decision: float = 1.0
     completion: float = 100.0
+    shaping: float = 0.0  # kind=time: the potential's scale (reward units for the whole map)
+    shaping_gamma: float = 1.0  # kind=time: the learner's discount per simulated second (1: none)
 
     def __post_init__(self):
+        one_of("reward.kind", self.kind, REWARD_KINDS)
         for f in fields(self):
+            if f.name == "kind":
+                continue
             value = getattr(self, f.name)
             if not _is_number(value) or not math.isfinite(value):
                 raise ConfigError(f"reward.{f.name} must be a finite number, got {value!r}")
+        need(0.0 < self.shaping_gamma <= 1.0, "reward.shaping_gamma", "in (0, 1]", self.shaping_gamma)
 
 
 @dataclass

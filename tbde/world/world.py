@@ -166,6 +166,7 @@ class ExplorationWorld:
             if not self._asking and not self._check_done():
                 self._run()  # nobody has a target yet: let time pass until that changes
         self._counters[:3] = 0  # the start's scan is not rewarded
+        self._potential = self.coverage()  # the time reward's shaping potential at the start
         return list(self._asking)
 
     # --------------------------------------------------------------- queries
@@ -511,13 +512,20 @@ class ExplorationWorld:
         repeat = float(self._counters[2]) * cell_area
         elapsed = (self._tick - start_tick) * cfg.dt_s
         w = cfg.reward
-        terms = {
-            "explore": w.new_area * new,
-            "repeat": -w.repeat_area * repeat,
-            "time": -w.time * elapsed,
-            "decision": -w.decision * decisions,
-            "complete": w.completion if self._terminated else 0.0,
-        }
+        if w.kind == "time":
+            phi = self.coverage()
+            shaping = w.shaping * (w.shaping_gamma**elapsed * phi - self._potential)
+            self._potential = phi
+            terms = {"explore": shaping, "repeat": 0.0, "time": -w.time * elapsed, "decision": 0.0,
+                     "complete": w.completion if self._terminated else 0.0}
+        else:
+            terms = {
+                "explore": w.new_area * new,
+                "repeat": -w.repeat_area * repeat,
+                "time": -w.time * elapsed,
+                "decision": -w.decision * decisions,
+                "complete": w.completion if self._terminated else 0.0,
+            }
         return StepResult(
             reward=float(sum(terms.values())), new_area_m2=new, repeat_area_m2=repeat, elapsed_s=elapsed,
             decisions=decisions, completed=self._terminated, terminated=self._terminated,
