@@ -23,13 +23,13 @@ from tbde.methods import (
     predict_teammate,
 )
 from tbde.methods.episode import run_episode
-from tbde.methods.information_gain import information_gain
-from tbde.methods.teammates import PlannerCache, Teammate, teammates
 from tbde.world.cells import FREE, OBSTACLE, UNKNOWN
 from tbde.world.config import WorldConfig
 from tbde.world.frontiers import FrontierTargets
+from tbde.world.information_gain import information_gain
 from tbde.world.lidar import flat_rays, scan_into
 from tbde.world.maps import random_map
+from tbde.world.teammates import PlannerCache, Teammate, teammates
 from tbde.world.world import ExplorationWorld, RobotView
 
 NAMES = sorted(CLASSICAL_METHODS)

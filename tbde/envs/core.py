@@ -16,6 +16,7 @@ import numpy as np
 
 from tbde.envs.keys import METRIC_FLOAT_NAMES, METRIC_INT_NAMES
 from tbde.envs.observation import observe
+from tbde.world.candidates import CandidateBuilder
 from tbde.world.cells import FREE
 from tbde.world.config import WorldConfig
 from tbde.world.maps import GridMap
@@ -67,6 +68,7 @@ class ExplorationCore:
         self._cache: OrderedDict[int, tuple[GridMap, ExplorationWorld]] = OrderedDict()
         self._cache_size = max(1, int(world_cache))
         self.world: ExplorationWorld | None = None
+        self._builder: CandidateBuilder | None = None  # candidate tokens' planner buffers
 
     # ------------------------------------------------------------- episodes
     def seed(self, seed: int | None) -> None:
@@ -115,9 +117,11 @@ class ExplorationCore:
         return self.world
 
     # --------------------------------------------------------- observations
-    def observe(self, distances: bool = False) -> dict[str, np.ndarray]:
+    def observe(self, distances: bool = False, candidates: int = 0) -> dict[str, np.ndarray]:
         """Fresh numpy arrays of the current state (nothing aliases the world); see `observe`."""
-        return observe(self._world(), distances)
+        if candidates and self._builder is None:
+            self._builder = CandidateBuilder()
+        return observe(self._world(), distances, candidates, self._builder)
 
     def metrics(self) -> tuple[EpisodeMetrics | None, dict[str, float]]:
         """Running scalar metrics; the full EpisodeMetrics (and overlap) once the episode is over."""

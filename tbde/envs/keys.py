@@ -17,12 +17,17 @@ STATE = "state"
 AGENT_OBS = ("local_map", "cell", "teammate_cell", "teammate_goal", "teammate_age")
 #: With ``distances=True``: the planner's path length from the robot to each of its targets.
 AGENT_OBS_DISTANCES = ("target_distance",)
+#: With ``candidates=k``: each robot's k nearest frontier targets as tokens (`tbde.world.candidates`).
+AGENT_OBS_CANDIDATES = ("candidate_features", "candidate_cells", "candidate_mask")
 LOCAL_MAP = (AGENTS, OBSERVATION, "local_map")
 CELL = (AGENTS, OBSERVATION, "cell")
 TEAMMATE_CELL = (AGENTS, OBSERVATION, "teammate_cell")
 TEAMMATE_GOAL = (AGENTS, OBSERVATION, "teammate_goal")
 TEAMMATE_AGE = (AGENTS, OBSERVATION, "teammate_age")
 TARGET_DISTANCE = (AGENTS, OBSERVATION, "target_distance")
+CANDIDATE_FEATURES = (AGENTS, OBSERVATION, "candidate_features")
+CANDIDATE_CELLS = (AGENTS, OBSERVATION, "candidate_cells")
+CANDIDATE_MASK = (AGENTS, OBSERVATION, "candidate_mask")
 ACTION_MASK = (AGENTS, "action_mask")
 ACTING = (AGENTS, "acting")
 
@@ -54,6 +59,8 @@ EMBEDDING = (AGENTS, "embedding")
 MEMORY = (AGENTS, "memory")
 LOGITS = (AGENTS, "logits")
 ACTION_LOG_PROB = (AGENTS, "action_log_prob")
+#: The candidate policy's action mask over the cells: True exactly on its candidates.
+CANDIDATE_ACTION_MASK = (AGENTS, "candidate_action_mask")
 RECURRENT_H = (AGENTS, "recurrent_state_h")
 RECURRENT_C = (AGENTS, "recurrent_state_c")
 STATE_ACTION_VALUE = (AGENTS, "state_action_value")

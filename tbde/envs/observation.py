@@ -13,6 +13,7 @@ from tbde.envs.keys import (
     ACTING,
     ACTION_MASK,
     AGENT_OBS,
+    AGENT_OBS_CANDIDATES,
     AGENT_OBS_DISTANCES,
     AGENTS,
     OBSERVATION,
@@ -20,19 +21,24 @@ from tbde.envs.keys import (
     STATE_DISTANCES,
     STATE_ENTRIES,
 )
+from tbde.world.candidates import N_FEATURES, CandidateBuilder
 from tbde.world.world import ExplorationWorld
 
 #: Seconds reported for a teammate never heard from (the world says inf; specs stay finite).
 AGE_CAP_S = 1.0e4
 
 
-def observe(world: ExplorationWorld, distances: bool = False) -> dict[str, np.ndarray]:
+def observe(world: ExplorationWorld, distances: bool = False, candidates: int = 0,
+            builder: CandidateBuilder | None = None) -> dict[str, np.ndarray]:
     """The env's observation arrays of `world` (key meanings: `tbde.envs.torchrl_env`); fresh copies.
 
     Shared by the envs and by learned methods that drive an `ExplorationWorld` directly.
     ``distances`` adds the planner's path lengths (cells): "target_distance" float32 (n, H*W), from
     each acting robot to each of its targets (0 elsewhere and for non-acting robots), and
     "goal_distance" float32 (n, 1), what each robot still has to travel to its goal (0: none).
+    ``candidates=k`` adds each acting robot's k nearest targets as tokens (`tbde.world.candidates`):
+    "candidate_features" float32 (n, k, F), "candidate_cells" int64 (n, k) (-1: padding) and
+    "candidate_mask" bool (n, k) (all False for a robot that is not acting).
     """
     n, h, w = world.n, world.h, world.w
     cells = world.cells()
@@ -55,8 +61,16 @@ def observe(world: ExplorationWorld, distances: bool = False) -> dict[str, np.nd
         else:  # placeholder: a masked distribution never sees an all-False row
             mask[i, cells[i, 0] * w + cells[i, 1]] = True
     extra = {}
+    if candidates:
+        builder = builder or CandidateBuilder()
+        feats = np.zeros((n, candidates, N_FEATURES), dtype=np.float32)
+        cand = np.full((n, candidates), -1, dtype=np.int64)
+        cmask = np.zeros((n, candidates), dtype=bool)
+        for i in asking:
+            feats[i], cand[i], cmask[i] = builder.tokens(world.view(i), {}, candidates)
+        extra.update(candidate_features=feats, candidate_cells=cand, candidate_mask=cmask)
     if distances:
-        extra = {"target_distance": dist,
+        extra |= {"target_distance": dist,
                  "goal_distance": world.remaining_path().astype(np.float32).reshape(n, 1)}
     return {**extra,
         "local_map": local, "cell": cells.astype(np.int64), "teammate_cell": mate_cell,
@@ -78,6 +92,7 @@ def observation_tensordict(arrays: dict[str, np.ndarray], device=None):
     n = o["acting"].shape[0]
     distances = "target_distance" in o
     agent_obs = AGENT_OBS + (AGENT_OBS_DISTANCES if distances else ())
+    agent_obs += AGENT_OBS_CANDIDATES if "candidate_features" in o else ()
     state = STATE_ENTRIES + (STATE_DISTANCES if distances else ())
     return TensorDict(
         {

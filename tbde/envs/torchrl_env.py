@@ -67,6 +67,7 @@ from tbde.envs.keys import (
     REWARD_TERMS,
 )
 from tbde.envs.observation import AGE_CAP_S, observation_tensordict
+from tbde.world.candidates import N_FEATURES
 from tbde.world.cells import FREE
 from tbde.world.config import WorldConfig
 from tbde.world.world import ExplorationWorld
@@ -79,17 +80,22 @@ class ExplorationEnv(EnvBase):
     with the env's Generator), or a callable ``seed -> GridMap`` (called once with seed 0 to learn
     the shape, then with a drawn seed at every reset). `config`: WorldConfig (default: its
     defaults). `seed`: seeds the Generator (None: fresh entropy). `distances`: also emit the
-    planner's path lengths ("target_distance", "goal_distance").
+    planner's path lengths ("target_distance", "goal_distance"). `candidates=k`: also each acting
+    robot's k nearest frontier targets as tokens ("candidate_features", "candidate_cells",
+    "candidate_mask"; `tbde.world.candidates`), for the candidate policy.
 
     ``env.world`` is the current episode's ExplorationWorld; ``env.world.metrics()`` stays
     available after a done until the next reset.
     """
 
     def __init__(self, maps: MapSource, config: WorldConfig | None = None, seed: int | None = None,
-                 device="cpu", distances: bool = False):
+                 device="cpu", distances: bool = False, candidates: int = 0):
         super().__init__(device=device, batch_size=torch.Size([]))
         self.core = ExplorationCore(maps, config, seed)
         self.distances = bool(distances)
+        if isinstance(candidates, bool) or not isinstance(candidates, int) or not 0 <= candidates <= 1024:
+            raise ValueError(f"candidates must be an integer in 0..1024 (0: none), got {candidates!r}")
+        self.candidates = candidates
         self.config = self.core.config
         self.n_agents = n = self.core.n
         h, w = self.core.h, self.core.w
@@ -150,6 +156,13 @@ class ExplorationEnv(EnvBase):
             agent_obs["target_distance"] = Unbounded(shape=(n, h * w), dtype=torch.float32, device=dev)
             self.full_observation_spec["state", "goal_distance"] = Unbounded(
                 shape=(n, 1), dtype=torch.float32, device=dev)
+        if self.candidates:
+            k = self.candidates
+            agent_obs = self.full_observation_spec[AGENTS, "observation"]
+            agent_obs["candidate_features"] = Unbounded(shape=(n, k, N_FEATURES), dtype=torch.float32,
+                                                        device=dev)
+            agent_obs["candidate_cells"] = Bounded(-1, h * w - 1, shape=(n, k), dtype=torch.int64, device=dev)
+            agent_obs["candidate_mask"] = flag((n, k))
         self.full_action_spec = Composite(
             {AGENTS: Composite({"action": Categorical(h * w, shape=(n,), dtype=torch.int64, device=dev)},
                                shape=(n,), device=dev)},
@@ -174,7 +187,7 @@ class ExplorationEnv(EnvBase):
         self.core.seed(seed)
 
     def _observation(self) -> TensorDict:
-        td = observation_tensordict(self.core.observe(self.distances))
+        td = observation_tensordict(self.core.observe(self.distances, self.candidates))
         self.full_action_spec[ACTION].update_mask(td.get(("agents", "action_mask")))
         _, metrics = self.core.metrics()
         td[METRICS] = TensorDict({

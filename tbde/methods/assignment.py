@@ -8,8 +8,8 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from tbde.methods.base import Method
-from tbde.methods.information_gain import information_gain
-from tbde.methods.teammates import PlannerCache, available_targets, teammates
+from tbde.world.information_gain import information_gain
+from tbde.world.teammates import PlannerCache, available_targets, teammates
 from tbde.world.world import RobotView
 
 UTILITIES = ("gain", "cluster")

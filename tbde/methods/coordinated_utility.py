@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from tbde.methods.base import Method
-from tbde.methods.teammates import (
+from tbde.world.teammates import (
     available_targets,
     distance_to_points,
     finite_or,

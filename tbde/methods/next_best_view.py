@@ -7,8 +7,8 @@ import math
 import numpy as np
 
 from tbde.methods.base import Method
-from tbde.methods.information_gain import information_gain
-from tbde.methods.teammates import distance_to_points, finite_or, linear_overlap, target_rc, teammates
+from tbde.world.information_gain import information_gain
+from tbde.world.teammates import distance_to_points, finite_or, linear_overlap, target_rc, teammates
 from tbde.world.world import RobotView
 
 

@@ -9,8 +9,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from tbde.methods.base import Method
-from tbde.methods.information_gain import information_gain
-from tbde.methods.teammates import (
+from tbde.world.information_gain import information_gain
+from tbde.world.teammates import (
     PlannerCache,
     Teammate,
     distance_to_points,

@@ -15,8 +15,10 @@ from tensordict.nn import InteractionType, set_interaction_type
 from tbde.envs.keys import ACTION, IS_INIT, RECURRENT_C, RECURRENT_H, next_key
 from tbde.envs.observation import observation_tensordict, observe
 from tbde.methods.base import Method
+from tbde.modules.factory import env_candidates
 from tbde.modules.memory import find_lstm
 from tbde.modules.policy import uses_distances
+from tbde.world.candidates import CandidateBuilder
 from tbde.world.world import ExplorationWorld
 
 
@@ -32,17 +34,21 @@ class PolicyMethod(Method):
         from tbde.modules.checkpoint import load_policy
 
         policy, meta = load_policy(checkpoint, device)
-        self._setup(policy, int(meta["n_agents"]), tuple(meta["map_shape"]), greedy, device)
+        k = env_candidates(meta["model"])
+        self._setup(policy, int(meta["n_agents"]), tuple(meta["map_shape"]), greedy, device, k)
 
     @classmethod
     def from_policy(cls, policy, n_agents: int, map_shape: tuple[int, int], greedy: bool = True,
-                    device: str = "cpu") -> PolicyMethod:
+                    device: str = "cpu", candidates: int = 0) -> PolicyMethod:
         self = cls.__new__(cls)
-        self._setup(policy, int(n_agents), tuple(map_shape), greedy, device)
+        self._setup(policy, int(n_agents), tuple(map_shape), greedy, device, candidates)
         return self
 
-    def _setup(self, policy, n_agents: int, map_shape: tuple[int, int], greedy: bool, device: str) -> None:
+    def _setup(self, policy, n_agents: int, map_shape: tuple[int, int], greedy: bool, device: str,
+               candidates: int) -> None:
         self.policy, self.n_agents, self.map_shape = policy, n_agents, map_shape
+        self.candidates = candidates  # the candidate policy's tokens per robot (0: the pixel head)
+        self._builder = CandidateBuilder() if candidates else None
         self.greedy, self.device = bool(greedy), torch.device(device)
         lstm = find_lstm(policy)
         self.hidden = None if lstm is None else lstm.lstm.lstm.hidden_size
@@ -51,6 +57,10 @@ class PolicyMethod(Method):
         self._first = True
 
     def check_task(self, team_size: int, map_shape: tuple[int, int]) -> None:
+        if self.candidates:  # one copy of the weights, no layer sized by the map or the team
+            if min(map_shape) < 16:
+                raise ValueError(f"tbde_net needs maps of at least 16 x 16 cells, got {tuple(map_shape)}")
+            return
         if team_size != self.n_agents:
             raise ValueError(
                 f"tbde_net was trained for {self.n_agents} robots (one policy per robot); "
@@ -69,7 +79,8 @@ class PolicyMethod(Method):
     def goals(self, world: ExplorationWorld) -> dict[int, int]:
         if self._first:
             self.check_task(world.n, (world.h, world.w))
-        td = observation_tensordict(observe(world, self.distances), device=self.device)
+        td = observation_tensordict(observe(world, self.distances, self.candidates, self._builder),
+                                    device=self.device)
         if self._state is not None:
             td.set(RECURRENT_H, self._state[0])
             td.set(RECURRENT_C, self._state[1])

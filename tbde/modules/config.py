@@ -15,6 +15,7 @@ from tbde.world.config import ConfigError, need, one_of
 ENCODERS = ("transformer", "cnn")
 MEMORIES = ("lstm", "none")
 POOLS = ("mean", "flatten")
+ACTION_HEADS = ("map", "candidates")
 
 
 @dataclass
@@ -64,6 +65,10 @@ class ModelConfig:
     """TBDE-Net's actor and critic (``tbde.modules.factory.build_actor_critic``)."""
 
     name: str = "tbde"
+    # map: the paper's pixel head over every cell | candidates: a pointer head over the robot's
+    # frontier candidates as tokens (tbde.modules.candidates; any map size and team size)
+    action_head: str = "map"
+    candidates: int = 32  # action_head=candidates: the nearest targets each robot scores
     encoder: str = "transformer"  # transformer (TBDE-Net's MFE) | cnn (DME-DRL-style)
     memory: str = "lstm"  # lstm | none (feed-forward head)
     share_params: bool = False  # false: one policy and one critic per robot (MADDPG); true: one for the team
@@ -80,6 +85,12 @@ class ModelConfig:
     cnn: CNNConfig = field(default_factory=CNNConfig)
 
     def __post_init__(self):
+        one_of("model.action_head", self.action_head, ACTION_HEADS)
+        need(1 <= self.candidates <= 1024, "model.candidates", "in 1..1024", self.candidates)
+        if self.action_head == "candidates":
+            need(self.share_params, "model.share_params", "true for action_head=candidates (one copy "
+                 "of the weights runs any team size)", self.share_params)
+            need(self.memory == "none", "model.memory", "none for action_head=candidates", self.memory)
         one_of("model.encoder", self.encoder, ENCODERS)
         one_of("model.memory", self.memory, MEMORIES)
         one_of("model.pool", self.pool, POOLS)

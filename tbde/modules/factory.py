@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
+from tbde.envs.keys import ACTION_MASK, CANDIDATE_ACTION_MASK
+from tbde.modules.candidates import make_candidate_actor_critic
 from tbde.modules.config import ModelConfig
 from tbde.modules.critic import make_critic
 from tbde.modules.policy import make_policy
@@ -24,6 +26,9 @@ def _encoder_kwargs(cfg: ModelConfig) -> dict:
 def build_actor_critic(cfg: ModelConfig | Mapping, map_shape: tuple[int, int], n_agents: int):
     """(actor, critic) for a team of ``n_agents`` on ``map_shape`` maps, sized by ``cfg``."""
     cfg = model_config(cfg)
+    if cfg.action_head == "candidates":
+        return make_candidate_actor_critic(cfg.d_model, cfg.n_heads, cfg.n_layers, cfg.grid,
+                                           cfg.mlp_hidden[0])
     enc = _encoder_kwargs(cfg)
     head = cfg.head
     head_kwargs = {"seed_shape": tuple(head.seed_shape), "deconv_channels": tuple(head.deconv_channels),
@@ -53,3 +58,14 @@ def build_actor_critic(cfg: ModelConfig | Mapping, map_shape: tuple[int, int], n
         **enc,
     )
     return actor, critic
+
+
+def env_candidates(cfg: ModelConfig | Mapping) -> int:
+    """How many candidate tokens per robot the env must emit for this model (0: none)."""
+    cfg = model_config(cfg)
+    return cfg.candidates if cfg.action_head == "candidates" else 0
+
+
+def action_mask_key(cfg: ModelConfig | Mapping):
+    """The key of the mask the model's actions are drawn under (the loss's ``action_mask``)."""
+    return CANDIDATE_ACTION_MASK if model_config(cfg).action_head == "candidates" else ACTION_MASK

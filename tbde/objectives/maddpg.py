@@ -229,7 +229,7 @@ class MADDPGLoss(LossModule):
 
         # Actor: straight-through Gumbel-softmax actions of the acting robots into the critics.
         out = self._actor_logits(td, self.actor_network_params, greedy=True)  # logits only: skip sampling
-        logits, mask = out.get(k.logits), td.get(k.action_mask)
+        logits, mask = out.get(k.logits), out.get(k.action_mask)  # the actor's mask (an input or its own)
         relaxed = gumbel_softmax_st(logits, mask, self.gumbel_tau) * acting.to(logits.dtype)
         q_pi = self._critic(td, relaxed, self.value_network_params.detach())
         loss_actor = -(q_pi * w).sum() / denom

@@ -19,19 +19,48 @@ WANDB_MODES = ("offline", "online", "disabled")
 
 
 @dataclass
+class WarmStartConfig:
+    """Behaviour cloning by DAgger before the RL updates (``tbde.training.warm_start``); 0 episodes: off."""
+
+    episodes: int = 0
+    teacher: str = "coordinated_utility"  # a classical method (tbde.methods.CLASSICAL_METHODS)
+    beta_episodes: int = 20  # the teacher drives with probability 1 - episode / beta_episodes
+    updates_per_episode: int = 16
+    batch_size: int = 64
+    capacity: int = 20000  # decisions kept (reservoir sampling over all seen)
+    team_sizes: list[int] = field(default_factory=list)  # drawn per episode (empty: env.n_robots)
+
+    def __post_init__(self):
+        from tbde.methods import CLASSICAL_METHODS
+
+        need(self.episodes >= 0, "trainer.warm_start.episodes", ">= 0 (0: off)", self.episodes)
+        one_of("trainer.warm_start.teacher", self.teacher, sorted(CLASSICAL_METHODS))
+        need(self.beta_episodes >= 1, "trainer.warm_start.beta_episodes", ">= 1", self.beta_episodes)
+        need(self.updates_per_episode >= 0, "trainer.warm_start.updates_per_episode", ">= 0",
+             self.updates_per_episode)
+        need(self.batch_size >= 1, "trainer.warm_start.batch_size", ">= 1", self.batch_size)
+        need(self.capacity >= self.batch_size, "trainer.warm_start.capacity", ">= its batch_size",
+             self.capacity)
+        need(all(1 <= n <= 8 for n in self.team_sizes), "trainer.warm_start.team_sizes", "sizes in 1..8",
+             self.team_sizes)
+
+
+@dataclass
 class TrainerConfig:
     """What the trainer does with the algorithm: replay, batches, updates, budget."""
 
-    episodes: int = 20000  # the paper converges within 20,000 episodes
+    episodes: int = 20000  # the paper converges within 20,000 episodes (0: the warm start only)
     max_minutes: float | None = None  # wall-clock budget: stop (with a final checkpoint) when it is spent
     batch_size: int = 64  # transitions per update: batch_size / slice_len slices of slice_len steps
     slice_len: int = 8  # LSTM sequences sampled by the SliceSampler
     buffer_size: int = 10000  # Table 1
     warmup_transitions: int = 512  # no update before the buffer holds this many
     updates_per_batch: int = 4  # gradient steps per collected batch
+    warm_start: WarmStartConfig = field(default_factory=WarmStartConfig)
 
     def __post_init__(self):
-        need(self.episodes >= 1, "trainer.episodes", ">= 1", self.episodes)
+        need(self.episodes >= 1 or self.warm_start.episodes >= 1, "trainer.episodes",
+             ">= 1 (0 only with trainer.warm_start.episodes >= 1)", self.episodes)
         need(self.max_minutes is None or (self.max_minutes > 0 and math.isfinite(self.max_minutes)),
              "trainer.max_minutes", "> 0 or null", self.max_minutes)
         need(self.batch_size >= 1, "trainer.batch_size", ">= 1", self.batch_size)

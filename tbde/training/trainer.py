@@ -29,7 +29,7 @@ from torchrl.objectives import SoftUpdate
 
 from tbde.envs.keys import DONE, EPISODE_REWARD, METRICS, TERMINATED, next_key
 from tbde.modules.checkpoint import check_compatible, load_checkpoint, save_checkpoint
-from tbde.modules.factory import build_actor_critic
+from tbde.modules.factory import action_mask_key, build_actor_critic, env_candidates
 from tbde.objectives import MADDPGLoss
 from tbde.training import checkpoints
 from tbde.training.collectors import EnvFactory, make_collector, worker_seed
@@ -38,6 +38,7 @@ from tbde.training.held_out import HeldOutEvaluation
 from tbde.training.learning_curve import plot_learning_curve
 from tbde.training.replay import make_replay_buffer, mark_segments
 from tbde.training.run_log import RunLog, read_csv
+from tbde.training.warm_start import DAggerWarmStart
 from tbde.world.maps import random_map
 
 LOSS_COLUMNS = ("loss_actor", "loss_value", "q_mean")
@@ -81,11 +82,12 @@ class Trainer:
                            for k in range(cfg.train_maps.count)]
         eval_maps = [random_map(cfg.eval.map_seed + k, size=cfg.map_size) for k in range(cfg.eval.n_maps)]
         self.held_out = HeldOutEvaluation(eval_maps, cfg.env, cfg.eval.start_seed, self.n, self.map_shape,
-                                          self.device)
+                                          self.device, candidates=env_candidates(cfg.model))
         self.actor, self.critic = build_actor_critic(cfg.model, self.map_shape, self.n)
         self.actor.to(self.device)
         self.critic.to(self.device)
         self.loss = MADDPGLoss(self.actor, self.critic, cfg.algo)
+        self.loss.set_keys(action_mask=action_mask_key(cfg.model))
         self.updater = SoftUpdate(self.loss, tau=cfg.algo.tau)
         self.opt_actor = torch.optim.Adam(list(self.loss.actor_network_params.values(True, True)),
                                           lr=cfg.algo.lr_actor)
@@ -111,6 +113,12 @@ class Trainer:
     # ------------------------------------------------------------------ the loop
     def run(self) -> dict:
         t = self.cfg.trainer
+        if t.episodes == 0:  # the warm start only
+            self.clock = _Clock(self.counters["wall_s"], t.max_minutes)
+            self.warm_start()
+            if self.cfg.eval.every_episodes:
+                self.evaluate()
+            return self.finish("warm_start")
         if self.counters["episodes"] >= t.episodes:
             raise ValueError(f"the checkpoint already has {self.counters['episodes']} episodes; raise "
                              "trainer.episodes= above it to train on")
@@ -120,8 +128,10 @@ class Trainer:
         self.losses: dict = {}
         bar = _progress(self.cfg.progress, t.episodes, self.counters["episodes"])
         stop = "episodes"
+        if self.counters["episodes"] == 0:
+            self.warm_start()
         if self.cfg.eval.every_episodes and self.counters["episodes"] == 0:
-            self.evaluate()  # the untrained greedy policy: the curve's starting point
+            self.evaluate()  # the untrained (or warm-started) greedy policy: the curve's starting point
         try:
             for batch in collector:
                 self.extend(batch)
@@ -149,11 +159,24 @@ class Trainer:
         states = self.env_rng_states
         factories = [
             EnvFactory(self.train_maps, self.cfg.env, self.actor, self.n, worker_seed(self.cfg.seed, w),
-                       states[w] if states is not None and w < len(states) else None)
+                       states[w] if states is not None and w < len(states) else None,
+                       candidates=env_candidates(self.cfg.model))
             for w in range(self.cfg.collector.workers)
         ]
         collector, self.env = make_collector(self.cfg.collector, factories, self.actor, self.device)
         return collector
+
+    def warm_start(self) -> None:
+        """Behaviour cloning by DAgger (``trainer.warm_start``), then the targets copy the actor."""
+        ws = self.cfg.trainer.warm_start
+        if not ws.episodes:
+            return
+        dagger = DAggerWarmStart(self.train_maps, self.cfg.env, ws.teacher, env_candidates(self.cfg.model),
+                                 ws.episodes, ws.beta_episodes, ws.updates_per_episode, ws.batch_size,
+                                 ws.capacity, seed=self.cfg.seed, mask_key=action_mask_key(self.cfg.model),
+                                 team_sizes=ws.team_sizes, progress=self.cfg.progress)
+        self.warm_start_report = dagger.run(self.actor, self.opt_actor)
+        self.updater.init_()
 
     def extend(self, batch) -> None:
         self.counters["frames"] += batch.numel()

@@ -1,0 +1,134 @@
+"""The frontier-candidate policy (issue 11): tokens hold only what the robot knows, masks are exact,
+one set of weights runs any map size and team size, and behaviour cloning reaches its teacher."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from tbde.envs.keys import CANDIDATE_ACTION_MASK, CANDIDATE_CELLS, CANDIDATE_MASK
+from tbde.envs.observation import observation_tensordict, observe
+from tbde.methods import NearestFrontier, PolicyMethod
+from tbde.methods.episode import run_episode
+from tbde.modules.candidates import make_candidate_actor_critic
+from tbde.training.warm_start import DAggerWarmStart
+from tbde.world import ExplorationWorld, WorldConfig
+from tbde.world.candidates import CAP, CandidateBuilder
+from tbde.world.planning import PathsFrom, Planner
+
+
+def _advance(world, steps):
+    nf = NearestFrontier()
+    nf.reset(world.n)
+    for _ in range(steps):
+        if world.done:
+            break
+        world.step(nf.goals(world))
+
+
+def test_teammate_features_use_only_what_was_last_heard(small_map):
+    world = ExplorationWorld(small_map(5), WorldConfig(n_robots=2, sensor_range_m=4.0, comm_range_m=0.0,
+                                                       start_spread_m=None), seed=1)
+    world.reset()
+    builder, stale = CandidateBuilder(gain=False), 0
+    for _ in range(12):
+        if world.done:
+            break
+        for i in world.asking:
+            view = world.view(i)
+            feats, cells, mask = builder.tokens(view, {}, 16)
+            j = 1 - i
+            heard = world.teammates(i)["cell"][j]
+            stale += int(not np.array_equal(heard, world.cells()[j]))
+            expected = np.full(mask.sum(), CAP, dtype=np.float32)
+            if heard[0] >= 0 and view.targets.paths.traversable[heard[0], heard[1]]:
+                paths = PathsFrom(Planner(view.local_map.shape), view.targets.paths.traversable,
+                                  int(heard[0]) * world.w + int(heard[1]))
+                expected = np.minimum(paths.distances(cells[mask]) * view.resolution / 10, CAP)
+            np.testing.assert_allclose(feats[mask, 6], expected, rtol=1e-5)
+        _advance(world, 1)
+    assert stale > 0  # the teammate moved away from where it was last heard: the test saw that case
+
+
+def test_candidates_are_the_nearest_targets_and_the_masks_are_exact(small_map):
+    world = ExplorationWorld(small_map(2), WorldConfig(n_robots=3, sensor_range_m=4.0), seed=0)
+    world.reset()
+    _advance(world, 3)
+    k = 4
+    td = observation_tensordict(observe(world, candidates=k))
+    actor, _ = make_candidate_actor_critic(d_model=16, n_heads=2, n_layers=1, grid=4, hidden=16)
+    with torch.no_grad():
+        out = actor(td.clone())
+    for i in range(world.n):
+        cand, cmask = td[CANDIDATE_CELLS][i], td[CANDIDATE_MASK][i]
+        amask = out[CANDIDATE_ACTION_MASK][i]
+        if i in world.asking:
+            t = world.targets(i)
+            order = np.lexsort((t.cells, t.distances))[:k]
+            assert cmask.sum() == min(k, len(t))
+            assert sorted(cand[cmask].tolist()) == sorted(t.cells[order].tolist())
+            assert sorted(torch.nonzero(amask).flatten().tolist()) == sorted(cand[cmask].tolist())
+            assert int(out["agents", "action"][i]) in set(cand[cmask].tolist())
+        else:
+            own = int(world.cells()[i, 0]) * world.w + int(world.cells()[i, 1])
+            assert not cmask.any() and torch.nonzero(amask).flatten().tolist() == [own]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("size, n", [(64, 2), (250, 5)])
+def test_one_set_of_weights_runs_any_map_and_team(size, n, small_map):
+    from tbde.world import random_map
+
+    torch.manual_seed(0)
+    actor, _ = make_candidate_actor_critic(d_model=16, n_heads=2, n_layers=1, grid=4, hidden=16)
+    method = PolicyMethod.from_policy(actor, 2, (64, 64), candidates=8)  # built for 2 robots on 64 x 64
+    method.check_task(n, (size, size))
+    world = ExplorationWorld(random_map(3, size=size), WorldConfig(n_robots=n, sensor_range_m=3.0,
+                                                                   max_time_s=4.0))
+    m = run_episode(world, method, seed=0)
+    assert m.decisions > 0 and (m.completed or m.truncated)
+
+
+@pytest.mark.slow
+def test_behaviour_cloning_reaches_the_teachers_choices(small_map, small_world):
+    torch.manual_seed(0)
+    actor, _ = make_candidate_actor_critic(d_model=16, n_heads=2, n_layers=1, grid=4, hidden=32)
+    opt = torch.optim.Adam(actor.parameters(), lr=3e-3)
+    maps, world = [small_map(s) for s in range(3)], small_world(n_robots=2)
+
+    def dagger(episodes, updates, seed):
+        return DAggerWarmStart(maps, world, "nearest_frontier", candidates=8, episodes=episodes,
+                               beta_episodes=max(1, episodes // 2), updates_per_episode=updates,
+                               batch_size=32, capacity=4000, seed=seed, mask_key=CANDIDATE_ACTION_MASK)
+
+    before = dagger(2, 0, seed=7).run(actor, opt)  # no update: the untrained policy's agreement
+    report = dagger(10, 30, seed=0).run(actor, opt)
+    after = dagger(2, 0, seed=7).run(actor, opt)
+    assert report.samples > 0 and after.agreement >= 0.9 and after.agreement > before.agreement + 0.2
+
+
+@pytest.mark.parametrize("override, field", [
+    ("model.action_head=pixels", "model.action_head"),
+    ("model.share_params=false", "model.share_params"),
+    ("trainer.warm_start.teacher=oracle", "trainer.warm_start.teacher"),
+    ("trainer.warm_start.team_sizes=[2,9]", "trainer.warm_start.team_sizes"),
+])
+def test_bad_candidate_settings_are_named(override, field, compose_cfg):
+    with pytest.raises(ValueError, match=field.replace(".", r"\.")):
+        compose_cfg("train", "model=tbde_candidates", override)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("warm_start", [0, 3])
+def test_candidate_model_trains_end_to_end(tmp_path, tiny_cfg, warm_start):
+    from tbde.training.trainer import train
+
+    out = tmp_path / "run"
+    summary = train(tiny_cfg(out, "model=tbde_candidates", "trainer.episodes=4",
+                             f"trainer.warm_start.episodes={warm_start}",
+                             "trainer.warm_start.beta_episodes=2", "trainer.warm_start.team_sizes=[2,3]"),
+                    out)
+    assert summary["episodes"] == 4 and summary["updates"] > 0
+    method = PolicyMethod(checkpoint=summary["checkpoint"])
+    method.check_task(3, (64, 64))  # team- and map-size agnostic
