@@ -132,3 +132,30 @@ def test_candidate_model_trains_end_to_end(tmp_path, tiny_cfg, warm_start):
     assert summary["episodes"] == 4 and summary["updates"] > 0
     method = PolicyMethod(checkpoint=summary["checkpoint"])
     method.check_task(3, (64, 64))  # team- and map-size agnostic
+
+
+def test_decisions_in_turn_see_the_claims_of_teammates_in_contact(small_map):
+    """Robots asking in the same round decide in turn; a later one's tokens hold the earlier ones'
+    fresh goals (only from teammates in contact), never goals chosen after it."""
+    torch.manual_seed(0)
+    actor, _ = make_candidate_actor_critic(d_model=16, n_heads=2, n_layers=1, grid=4, hidden=16)
+    method = PolicyMethod.from_policy(actor, 3, (120, 120), candidates=8)
+    seen = []
+    tokens = method._builder.tokens
+
+    def record(view, fresh, k):
+        seen.append((view.robot, dict(fresh)))
+        return tokens(view, fresh, k)
+
+    method._builder.tokens = record
+    cfg = WorldConfig(n_robots=3, sensor_range_m=4.0, comm_range_m=float("inf"))
+    world = ExplorationWorld(small_map(1), cfg, seed=0)
+    world.reset()
+    method.reset(3)
+    assert len(world.asking) == 3  # everyone asks at the start
+    goals = method.goals(world)
+    # the last round of token building is the third robot's turn: it sees both earlier claims
+    last_turn = [fresh for robot, fresh in seen[-3:]]
+    first, second, third = world.asking
+    assert last_turn[2] == {first: goals[first], second: goals[second]}
+    assert all(third not in fresh for _, fresh in seen)

@@ -29,7 +29,8 @@ AGE_CAP_S = 1.0e4
 
 
 def observe(world: ExplorationWorld, distances: bool = False, candidates: int = 0,
-            builder: CandidateBuilder | None = None) -> dict[str, np.ndarray]:
+            builder: CandidateBuilder | None = None, fresh: dict[int, int] | None = None
+            ) -> dict[str, np.ndarray]:
     """The env's observation arrays of `world` (key meanings: `tbde.envs.torchrl_env`); fresh copies.
 
     Shared by the envs and by learned methods that drive an `ExplorationWorld` directly.
@@ -38,7 +39,9 @@ def observe(world: ExplorationWorld, distances: bool = False, candidates: int = 
     "goal_distance" float32 (n, 1), what each robot still has to travel to its goal (0: none).
     ``candidates=k`` adds each acting robot's k nearest targets as tokens (`tbde.world.candidates`):
     "candidate_features" float32 (n, k, F), "candidate_cells" int64 (n, k) (-1: padding) and
-    "candidate_mask" bool (n, k) (all False for a robot that is not acting).
+    "candidate_mask" bool (n, k) (all False for a robot that is not acting). ``fresh``: goals
+    (cells) that robots chose earlier in this decision round; a robot's tokens count those of the
+    teammates it is in contact with (decisions in turn, as the coordinated baselines make them).
     """
     n, h, w = world.n, world.h, world.w
     cells = world.cells()
@@ -67,7 +70,8 @@ def observe(world: ExplorationWorld, distances: bool = False, candidates: int = 
         cand = np.full((n, candidates), -1, dtype=np.int64)
         cmask = np.zeros((n, candidates), dtype=bool)
         for i in asking:
-            feats[i], cand[i], cmask[i] = builder.tokens(world.view(i), {}, candidates)
+            claimed = {j: g for j, g in (fresh or {}).items() if j != i}
+            feats[i], cand[i], cmask[i] = builder.tokens(world.view(i), claimed, candidates)
         extra.update(candidate_features=feats, candidate_cells=cand, candidate_mask=cmask)
     if distances:
         extra |= {"target_distance": dist,

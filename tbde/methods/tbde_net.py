@@ -79,8 +79,9 @@ class PolicyMethod(Method):
     def goals(self, world: ExplorationWorld) -> dict[int, int]:
         if self._first:
             self.check_task(world.n, (world.h, world.w))
-        td = observation_tensordict(observe(world, self.distances, self.candidates, self._builder),
-                                    device=self.device)
+        if self.candidates:
+            return self._goals_in_turn(world)
+        td = observation_tensordict(observe(world, self.distances), device=self.device)
         if self._state is not None:
             td.set(RECURRENT_H, self._state[0])
             td.set(RECURRENT_C, self._state[1])
@@ -93,3 +94,16 @@ class PolicyMethod(Method):
         self._first = False
         action = out.get(ACTION).cpu()
         return {i: int(action[i]) for i in world.asking}
+
+    def _goals_in_turn(self, world: ExplorationWorld) -> dict[int, int]:
+        """The candidate policy decides robot by robot: each sees the goals that teammates in
+        contact chose before it in this round (in its tokens), as the coordinated baselines do."""
+        chosen: dict[int, int] = {}
+        kind = InteractionType.DETERMINISTIC if self.greedy else InteractionType.RANDOM
+        for i in world.asking:
+            arrays = observe(world, False, self.candidates, self._builder, fresh=chosen)
+            with torch.no_grad(), set_interaction_type(kind):
+                out = self.policy(observation_tensordict(arrays, device=self.device))
+            chosen[i] = int(out.get(ACTION)[i])
+        self._first = False
+        return chosen

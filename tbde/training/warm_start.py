@@ -78,12 +78,14 @@ class DAggerWarmStart:
         learner.reset(world.n)
         agree = []
         while not world.done:
-            arrays = observe(world, False, self.candidates, self.builder)
-            goals = teacher.goals(world)
-            labels = torch.full((world.n,), -1, dtype=torch.int64)
-            for i, g in goals.items():
-                labels[i] = g
-            self._store(observation_tensordict(arrays).select(*self.keys, strict=False), labels)
+            goals = teacher.goals(world)  # in turn: later robots see the earlier ones' fresh goals
+            earlier: dict[int, int] = {}
+            for i in world.asking:  # each robot's decision, with the claims the teacher's order made
+                arrays = observe(world, False, self.candidates, self.builder, fresh=earlier)
+                labels = torch.full((world.n,), -1, dtype=torch.int64)
+                labels[i] = goals[i]
+                self._store(observation_tensordict(arrays).select(*self.keys, strict=False), labels)
+                earlier[i] = goals[i]
             mine = learner.goals(world)
             agree += [float(mine[i] == goals[i]) for i in goals]
             world.step(goals if self.rng.random() < beta else mine)
