@@ -1,13 +1,16 @@
 """A trained TBDE-Net policy as an exploration method (``tbde_net``), driving an ExplorationWorld.
 
-It builds the env's observation of the team with the env's own builder
-(`tbde.envs.observation`), runs the actor once per decision step for every robot (as in
-training, so the LSTM state advances for all) and returns the goals of the asking robots: the
-masked argmax (the paper's test-time rule), or a sample with ``greedy=False``. Each robot's
-policy sees only its own view.
+It builds the observation with the env's own builder (`tbde.envs.observation`), so the evaluated
+policy sees what the trained one saw, and returns the masked argmax (the paper's test-time rule)
+or a sample with ``greedy=False``. The pixel-head model runs once per decision step for every
+robot (as in training, so the LSTM state advances for all); the candidate model decides robot by
+robot, each seeing the goals that teammates in contact chose before it. Each robot's policy sees
+only its own view.
 """
 
 from __future__ import annotations
+
+import pathlib
 
 import torch
 from tensordict.nn import InteractionType, set_interaction_type
@@ -21,16 +24,23 @@ from tbde.modules.policy import uses_distances
 from tbde.world.candidates import CandidateBuilder
 from tbde.world.world import ExplorationWorld
 
+#: The checkpoint shipped with the package (the paper's world, teams of 2 to 4; docs/results.md).
+SHIPPED_CHECKPOINT = pathlib.Path(__file__).resolve().parents[1] / "checkpoints" / "tbde_candidates_paper.pt"
+
 
 class PolicyMethod(Method):
-    """``PolicyMethod(checkpoint=path)`` (a tbde-train checkpoint), or ``PolicyMethod.from_policy(actor,
-    n_agents, map_shape)`` for a policy in memory (the trainer's periodic evaluation)."""
+    """``PolicyMethod(checkpoint=path)`` (a tbde-train checkpoint; None: the shipped one), or
+    ``PolicyMethod.from_policy(actor, n_agents, map_shape)`` for a policy in memory (the trainer's
+    periodic evaluation)."""
 
     name = "tbde_net"
 
     def __init__(self, checkpoint: str | None = None, greedy: bool = True, device: str = "cpu"):
         if checkpoint is None:
-            raise ValueError("method tbde_net needs checkpoint=<path> (a tbde-train checkpoint)")
+            if not SHIPPED_CHECKPOINT.is_file():
+                raise ValueError("method tbde_net needs checkpoint=<path> (a tbde-train checkpoint); the "
+                                 f"shipped one ({SHIPPED_CHECKPOINT}) is missing")
+            checkpoint = str(SHIPPED_CHECKPOINT)
         from tbde.modules.checkpoint import load_policy
 
         policy, meta = load_policy(checkpoint, device)

@@ -91,3 +91,13 @@ def load_policy(path: str | os.PathLike, device: str = "cpu"):
     if not p.is_file():
         raise CheckpointError(f"checkpoint {str(p)!r} does not exist")
     return _cached_policy(str(p.resolve()), p.stat().st_mtime, str(device))
+
+
+def export_policy(src: str | os.PathLike, dst: str | os.PathLike, **extra) -> pathlib.Path:
+    """A small deployable checkpoint from a training one: the actor's weights, its model config,
+    team size, map shape, counters and run config (no critic, targets, optimisers or replay).
+    ``extra`` (e.g. ``command=``) is stored beside them. ``load_policy`` reads it."""
+    ckpt = load_checkpoint(src)
+    names = ("model", "n_agents", "map_shape", "actor", "counters", "config")
+    keep = {k: ckpt[k] for k in names if k in ckpt}
+    return save_checkpoint(dst, {**keep, **extra})
