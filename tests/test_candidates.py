@@ -159,3 +159,36 @@ def test_decisions_in_turn_see_the_claims_of_teammates_in_contact(small_map):
     first, second, third = world.asking
     assert last_turn[2] == {first: goals[first], second: goals[second]}
     assert all(third not in fresh for _, fresh in seen)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("size, n", [(64, 2), (222, 3)])
+def test_the_shipped_checkpoint_loads_and_finishes_an_episode(size, n):
+    from tbde.methods.tbde_net import SHIPPED_CHECKPOINT
+    from tbde.world import random_map
+
+    assert SHIPPED_CHECKPOINT.is_file()
+    method = PolicyMethod()  # no checkpoint=: the shipped one
+    lidar = 3.0 if size == 64 else 12.0
+    world = ExplorationWorld(random_map(11, size=size), WorldConfig(n_robots=n, sensor_range_m=lidar,
+                                                                    max_time_s=60.0))
+    m = run_episode(world, method, seed=0)
+    assert m.completed or m.truncated
+    assert m.decisions > 0
+
+
+def test_a_policy_checkpoint_refuses_a_map_too_small():
+    method = PolicyMethod()
+    with pytest.raises(ValueError, match="at least 16 x 16"):
+        method.check_task(2, (12, 12))
+
+
+def test_a_checkpoint_of_another_model_is_refused(tmp_path):
+    from tbde.methods.tbde_net import SHIPPED_CHECKPOINT
+    from tbde.modules.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+
+    ckpt = load_checkpoint(SHIPPED_CHECKPOINT)
+    ckpt["model"] = {**ckpt["model"], "d_model": 32}  # weights of a 64-wide model under a 32-wide config
+    save_checkpoint(tmp_path / "other.pt", {k: v for k, v in ckpt.items() if k != "format"})
+    with pytest.raises(CheckpointError, match="do not fit"):
+        PolicyMethod(checkpoint=str(tmp_path / "other.pt"))
