@@ -20,9 +20,9 @@ $(DEV_STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install -q -e ".[dev]"
 	touch $@ $(STAMP)
 
-# The main job: train TBDE-Net with the small preset (<= 15 min on 2 cores) into runs/train/<date>.
+# The main job: train the frontier-candidate TBDE-Net on the small world (~5 min on 2 cores) into runs/train/<date>.
 run: $(STAMP)
-	$(BIN)/tbde-train preset=cpu_small
+	$(BIN)/tbde-train preset=cpu_small_candidates
 
 # One nearest-frontier exploration episode; metrics on stdout, a PNG in runs/explore.
 explore: $(STAMP)
