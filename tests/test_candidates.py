@@ -105,7 +105,7 @@ def test_behaviour_cloning_reaches_the_teachers_choices(small_map, small_world):
     before = dagger(2, 0, seed=7).run(actor, opt)  # no update: the untrained policy's agreement
     report = dagger(10, 30, seed=0).run(actor, opt)
     after = dagger(2, 0, seed=7).run(actor, opt)
-    assert report.samples > 0 and after.agreement >= 0.9 and after.agreement > before.agreement + 0.2
+    assert report.samples > 0 and after.agreement >= 0.95 and after.agreement > before.agreement + 0.1
 
 
 @pytest.mark.parametrize("override, field", [
