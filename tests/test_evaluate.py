@@ -128,6 +128,7 @@ def test_parallel_sweep_matches_the_serial_one(tmp_path, small_sweep):
     assert strip(serial) == strip(parallel)
 
 
+@pytest.mark.slow
 def test_resuming_with_other_settings_is_refused_but_a_sweep_can_grow(tmp_path, small_sweep):
     run_sweep(small_sweep(runs=1), tmp_path, workers=1, progress=False)
     with pytest.raises(SweepError, match="other settings"):

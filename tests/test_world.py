@@ -395,6 +395,7 @@ def test_a_waiting_robot_is_asked_again_when_its_map_changes():
     assert np.linalg.norm(world.cells()[0] - world.cells()[1]) * 0.1 <= 6.0
 
 
+@pytest.mark.slow
 def test_completion_rule_stops_at_the_explored_share():
     grid = random_map(11)
     for share in (0.9, 0.99):
