@@ -192,3 +192,21 @@ def test_a_checkpoint_of_another_model_is_refused(tmp_path):
     save_checkpoint(tmp_path / "other.pt", {k: v for k, v in ckpt.items() if k != "format"})
     with pytest.raises(CheckpointError, match="do not fit"):
         PolicyMethod(checkpoint=str(tmp_path / "other.pt"))
+
+
+@pytest.mark.slow
+def test_actor_warmup_updates_leave_the_actor_alone(tmp_path, tiny_cfg):
+    """With trainer.actor_warmup_updates above the run's updates only the critic learns."""
+    from tbde.training.trainer import Trainer
+
+    out = tmp_path / "run"
+    out.mkdir()
+    trainer = Trainer(tiny_cfg(out, "model=tbde_candidates", "trainer.episodes=3", "eval.every_episodes=0",
+                               "trainer.actor_warmup_updates=1000"), out)
+    actor0 = {k: v.clone() for k, v in trainer.loss.actor_network_params.items(True, True)}
+    critic0 = {k: v.clone() for k, v in trainer.loss.value_network_params.items(True, True)}
+    summary = trainer.run()
+    trainer.log.close()
+    assert summary["updates"] > 0
+    assert all(torch.equal(v, actor0[k]) for k, v in trainer.loss.actor_network_params.items(True, True))
+    assert any(not torch.equal(v, critic0[k]) for k, v in trainer.loss.value_network_params.items(True, True))

@@ -52,6 +52,8 @@ def test_an_unknown_key_is_refused(override, typed):
     ("algo.discount=hour", "algo.discount"),
     ("trainer.slice_len=5", "trainer.slice_len"),
     ("trainer.buffer_size=8", "trainer.buffer_size"),
+    ("trainer.actor_warmup_updates=-1", "trainer.actor_warmup_updates"),
+    ("env.reward.kind=area", "reward.kind"),
     ("collector.workers=3", "collector.frames_per_batch"),
     ("model.d_model=30", "model.d_model"),
     ("model.critic.linear_travel=true", "model.critic.linear_travel"),

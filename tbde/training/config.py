@@ -56,6 +56,8 @@ class TrainerConfig:
     buffer_size: int = 10000  # Table 1
     warmup_transitions: int = 512  # no update before the buffer holds this many
     updates_per_batch: int = 4  # gradient steps per collected batch
+    # critic-only updates first (a warm-started actor meets an untrained critic)
+    actor_warmup_updates: int = 0
     warm_start: WarmStartConfig = field(default_factory=WarmStartConfig)
 
     def __post_init__(self):
@@ -70,6 +72,8 @@ class TrainerConfig:
              f">= trainer.batch_size ({self.batch_size})", self.buffer_size)
         need(self.warmup_transitions >= 0, "trainer.warmup_transitions", ">= 0", self.warmup_transitions)
         need(self.updates_per_batch >= 0, "trainer.updates_per_batch", ">= 0", self.updates_per_batch)
+        need(self.actor_warmup_updates >= 0, "trainer.actor_warmup_updates", ">= 0",
+             self.actor_warmup_updates)
 
 
 @dataclass

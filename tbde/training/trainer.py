@@ -212,7 +212,8 @@ class Trainer:
         self._clip(self.loss.value_network_params)
         self._clip(self.loss.actor_network_params)
         self.opt_critic.step()
-        self.opt_actor.step()
+        if self.counters["updates"] >= self.cfg.trainer.actor_warmup_updates:
+            self.opt_actor.step()
         self.updater.step()
         self.counters["updates"] += 1
         return {k: float(v.detach()) for k, v in out.items()}
