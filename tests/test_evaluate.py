@@ -252,3 +252,16 @@ def test_cli_small_run(tmp_path):
     )
     assert unswept.returncode != 0 and "baselines ['random_frontier']" in unswept.stderr
     assert not (tmp_path / "unswept" / "results.csv").exists()
+
+
+@pytest.mark.slow
+def test_a_sweep_extended_with_a_method_reports_its_ratios(tmp_path):
+    """Resumed rows come back from results.csv as text, new ones typed: the report pairs them alike."""
+    out = tmp_path / "grow"
+    base = [sys.executable, "-m", "tbde.cli.evaluate", f"out={out}", "n_maps=1", "runs=1", "team_sizes=[2]",
+            "map_size=100", "env.sensor_range_m=4.0", "workers=1", "progress=false"]
+    for methods in ("[nearest_frontier]", "[nearest_frontier,random_frontier]"):
+        done = subprocess.run([*base, f"methods={methods}"], capture_output=True, text=True, timeout=120)
+        assert done.returncode == 0, done.stderr
+    with open(out / "ratios.csv") as f:
+        assert {"nearest_frontier", "random_frontier"} <= {r["method"] for r in csv.DictReader(f)}

@@ -20,7 +20,7 @@ from tbde.cli.configs import CONFIG_DIR
 from tbde.evaluation import Sweep, SweepError, folder_maps, random_maps, run_sweep, write_report
 from tbde.evaluation.config import EvalConfig
 from tbde.evaluation.report import check_baselines
-from tbde.evaluation.sweep import CURVE_COLUMNS, read_rows
+from tbde.evaluation.sweep import CURVE_COLUMNS, RESULT_COLUMNS, read_rows
 from tbde.methods.config import method_params
 
 
@@ -58,6 +58,8 @@ def main(cfg: DictConfig) -> None:
     except (SweepError, ValueError) as err:
         print(f"tbde-eval: {err}", file=sys.stderr)
         sys.exit(2)
+    # the report reads the files back: resumed rows (read as text) and new ones (typed) then pair alike
+    rows = read_rows(out / "results.csv", RESULT_COLUMNS)
     files = write_report(rows, read_rows(out / "curves.csv", CURVE_COLUMNS), out, baselines)
     print(f"{len(rows)} episodes in {out}: " + ", ".join(str(f) for f in [out / "results.csv", *files]))
 
