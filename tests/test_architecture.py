@@ -12,8 +12,6 @@ ROOT = pathlib.Path(__file__).resolve().parents[1] / "tbde"
 #: world -> envs -> modules -> objectives -> methods -> training / evaluation -> cli
 LAYERS = {"world": 0, "envs": 1, "modules": 2, "objectives": 3, "methods": 4, "training": 5, "evaluation": 5,
           "cli": 6}
-#: The only file allowed past ~400 lines: the world's state machine around the compiled tick loop.
-LONG_FILES = {"world/world.py"}
 
 
 def _modules():
@@ -62,7 +60,7 @@ def test_every_tensordict_key_is_defined_once():
 
 
 def test_files_stay_short():
+    """Past ~450 lines a file usually holds two jobs."""
     for path in ROOT.rglob("*.py"):
         rel = str(path.relative_to(ROOT))
-        if rel not in LONG_FILES:
-            assert len(path.read_text().splitlines()) <= 420, f"{rel} has more than ~400 lines"
+        assert len(path.read_text().splitlines()) <= 450, f"{rel} has more than 450 lines"

@@ -29,8 +29,8 @@ AGE_CAP_S = 1.0e4
 
 
 def observe(world: ExplorationWorld, distances: bool = False, candidates: int = 0,
-            builder: CandidateBuilder | None = None, fresh: dict[int, int] | None = None
-            ) -> dict[str, np.ndarray]:
+            builder: CandidateBuilder | None = None, fresh: dict[int, int] | None = None,
+            token_robots=None) -> dict[str, np.ndarray]:
     """The env's observation arrays of `world` (key meanings: `tbde.envs.torchrl_env`); fresh copies.
 
     Shared by the envs and by learned methods that drive an `ExplorationWorld` directly.
@@ -42,6 +42,7 @@ def observe(world: ExplorationWorld, distances: bool = False, candidates: int = 
     "candidate_mask" bool (n, k) (all False for a robot that is not acting). ``fresh``: goals
     (cells) that robots chose earlier in this decision round; a robot's tokens count those of the
     teammates it is in contact with (decisions in turn, as the coordinated baselines make them).
+    ``token_robots``: the acting robots that get tokens (default all; a turn needs only its own).
     """
     n, h, w = world.n, world.h, world.w
     cells = world.cells()
@@ -69,7 +70,7 @@ def observe(world: ExplorationWorld, distances: bool = False, candidates: int = 
         feats = np.zeros((n, candidates, N_FEATURES), dtype=np.float32)
         cand = np.full((n, candidates), -1, dtype=np.int64)
         cmask = np.zeros((n, candidates), dtype=bool)
-        for i in asking:
+        for i in asking if token_robots is None else [i for i in token_robots if i in asking]:
             claimed = {j: g for j, g in (fresh or {}).items() if j != i}
             feats[i], cand[i], cmask[i] = builder.tokens(world.view(i), claimed, candidates)
         extra.update(candidate_features=feats, candidate_cells=cand, candidate_mask=cmask)

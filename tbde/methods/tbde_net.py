@@ -18,6 +18,7 @@ from tensordict.nn import InteractionType, set_interaction_type
 from tbde.envs.keys import ACTION, IS_INIT, RECURRENT_C, RECURRENT_H, next_key
 from tbde.envs.observation import observation_tensordict, observe
 from tbde.methods.base import Method
+from tbde.modules.checkpoint import load_policy
 from tbde.modules.factory import env_candidates
 from tbde.modules.memory import find_lstm
 from tbde.modules.policy import uses_distances
@@ -41,7 +42,6 @@ class PolicyMethod(Method):
                 raise ValueError("method tbde_net needs checkpoint=<path> (a tbde-train checkpoint); the "
                                  f"shipped one ({SHIPPED_CHECKPOINT}) is missing")
             checkpoint = str(SHIPPED_CHECKPOINT)
-        from tbde.modules.checkpoint import load_policy
 
         policy, meta = load_policy(checkpoint, device)
         k = env_candidates(meta["model"])
@@ -111,7 +111,7 @@ class PolicyMethod(Method):
         chosen: dict[int, int] = {}
         kind = InteractionType.DETERMINISTIC if self.greedy else InteractionType.RANDOM
         for i in world.asking:
-            arrays = observe(world, False, self.candidates, self._builder, fresh=chosen)
+            arrays = observe(world, False, self.candidates, self._builder, fresh=chosen, token_robots=[i])
             with torch.no_grad(), set_interaction_type(kind):
                 out = self.policy(observation_tensordict(arrays, device=self.device))
             chosen[i] = int(out.get(ACTION)[i])

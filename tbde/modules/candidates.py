@@ -66,6 +66,13 @@ class MapTokens(nn.Module):
         return tokens.reshape(*lead, self.grid * self.grid, -1)
 
 
+def _decoder(d_model: int, n_heads: int, hidden: int, n_layers: int) -> nn.TransformerDecoder:
+    """Query tokens that attend to each other and to the map tokens (no dropout: RL and cloning)."""
+    layer = nn.TransformerDecoderLayer(d_model, n_heads, dim_feedforward=hidden, dropout=0.0,
+                                       batch_first=True)
+    return nn.TransformerDecoder(layer, n_layers)
+
+
 def _flat(x: torch.Tensor, keep: int) -> tuple[torch.Tensor, torch.Size]:
     lead = x.shape[: x.dim() - keep]
     return x.reshape(-1, *x.shape[x.dim() - keep:]), lead
@@ -80,12 +87,9 @@ class CandidatePolicyNet(nn.Module):
     def __init__(self, d_model: int = 64, n_heads: int = 4, n_layers: int = 2, grid: int = 8,
                  hidden: int = 128):
         super().__init__()
-        self.grid = grid
         self.map_tokens = MapTokens(d_model, grid)
         self.cand = make_mlp(N_FEATURES + 2, (hidden, d_model), activate_last=False)
-        layer = nn.TransformerDecoderLayer(d_model, n_heads, dim_feedforward=hidden, dropout=0.0,
-                                           batch_first=True)
-        self.decoder = nn.TransformerDecoder(layer, n_layers)
+        self.decoder = _decoder(d_model, n_heads, hidden, n_layers)
         self.pointer = make_mlp(d_model, (hidden, 1), activate_last=False)
 
     def forward(self, local_map, cell, teammate_cell, feats, cand_cells, cand_mask):
@@ -140,9 +144,7 @@ class CandidateCritic(nn.Module):
         super().__init__()
         self.map_tokens = MapTokens(d_model, grid)
         self.robot = make_mlp(N_FEATURES + 1 + 2, (hidden, d_model), activate_last=False)
-        layer = nn.TransformerDecoderLayer(d_model, n_heads, dim_feedforward=hidden, dropout=0.0,
-                                           batch_first=True)
-        self.decoder = nn.TransformerDecoder(layer, n_layers)
+        self.decoder = _decoder(d_model, n_heads, hidden, n_layers)
         self.head = make_mlp(d_model, (hidden, 1), activate_last=False)
 
     def forward(self, global_map, cells, feats, cand_cells, cand_mask, actions):

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from tbde.methods.registry import CLASSICAL_METHODS
 from tbde.modules.config import ModelConfig
 from tbde.objectives.config import MADDPGConfig
 from tbde.world.config import WorldConfig, need, one_of
@@ -31,8 +32,6 @@ class WarmStartConfig:
     team_sizes: list[int] = field(default_factory=list)  # drawn per episode (empty: env.n_robots)
 
     def __post_init__(self):
-        from tbde.methods import CLASSICAL_METHODS
-
         need(self.episodes >= 0, "trainer.warm_start.episodes", ">= 0 (0: off)", self.episodes)
         one_of("trainer.warm_start.teacher", self.teacher, sorted(CLASSICAL_METHODS))
         need(self.beta_episodes >= 1, "trainer.warm_start.beta_episodes", ">= 1", self.beta_episodes)

@@ -81,7 +81,8 @@ class DAggerWarmStart:
             goals = teacher.goals(world)  # in turn: later robots see the earlier ones' fresh goals
             earlier: dict[int, int] = {}
             for i in world.asking:  # each robot's decision, with the claims the teacher's order made
-                arrays = observe(world, False, self.candidates, self.builder, fresh=earlier)
+                arrays = observe(world, False, self.candidates, self.builder, fresh=earlier,
+                                 token_robots=[i])
                 labels = torch.full((world.n,), -1, dtype=torch.int64)
                 labels[i] = goals[i]
                 self._store(observation_tensordict(arrays).select(*self.keys, strict=False), labels)

@@ -1,0 +1,148 @@
+"""The read side of `ExplorationWorld`: what each robot knows, the server's view, and the metrics.
+
+A base class over the world's state arrays (set by `ExplorationWorld`); nothing here changes them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tbde.world import dynamics as dyn
+from tbde.world.cells import FREE
+from tbde.world.frontiers import FrontierTargets
+from tbde.world.types import EpisodeMetrics, GoalError, RobotView
+
+
+class WorldQueries:
+    # --------------------------------------------------------------- queries
+    @property
+    def done(self) -> bool:
+        return self._terminated or self._truncated
+
+    @property
+    def asking(self) -> list[int]:
+        """Robots that need a goal now (each has at least one target)."""
+        return list(self._asking)
+
+    @property
+    def time_s(self) -> float:
+        return self._tick * self.config.dt_s
+
+    def targets(self, robot: int) -> FrontierTargets:
+        """The frontier targets of an asking robot, from its own map."""
+        if robot not in self._targets:
+            raise GoalError(f"robot {robot} is not asking for a goal (asking: {self._asking})")
+        return self._targets[robot]
+
+    def view(self, robot: int) -> RobotView:
+        """Everything an asking robot knows (see RobotView)."""
+        targets = self.targets(robot)
+        heard = self.teammates(robot)
+        r, c = (int(v) for v in self.cells()[robot])
+        return RobotView(robot=robot, time_s=self.time_s, cell=(r, c), local_map=self.local_map(robot),
+                         targets=targets, teammate_cell=heard["cell"], teammate_goal=heard["goal"],
+                         teammate_age_s=heard["age_s"], resolution=self.grid.resolution, config=self.config)
+
+    def local_map(self, robot: int) -> np.ndarray:
+        """Robot's map in the paper's encoding (read-only view)."""
+        view = self._maps[robot].view()
+        view.setflags(write=False)
+        return view
+
+    @property
+    def global_map(self) -> np.ndarray:
+        view = self._global.view()
+        view.setflags(write=False)
+        return view
+
+    def cells(self) -> np.ndarray:
+        """int64 (n, 2): the (row, col) cell each robot stands on."""
+        flat = np.array([dyn.scan_cell(self._path, self._path_len, self._path_idx, self._seg_prog, i, self.w)
+                         for i in range(self.n)], dtype=np.int64)
+        return np.stack([flat // self.w, flat % self.w], axis=1)
+
+    def positions(self) -> np.ndarray:
+        """float64 (n, 2): each robot's exact (row, col) along its path, in cells."""
+        out = np.empty((self.n, 2))
+        for i in range(self.n):
+            k = self._path_idx[i]
+            a = self._path[i, k]
+            pa = np.array([a // self.w, a % self.w], dtype=float)
+            if k + 1 < self._path_len[i] and self._seg_prog[i] > 0:
+                b = self._path[i, k + 1]
+                pb = np.array([b // self.w, b % self.w], dtype=float)
+                out[i] = pa + (pb - pa) * self._seg_prog[i] / np.linalg.norm(pb - pa)
+            else:
+                out[i] = pa
+        return out
+
+    def remaining_path(self) -> np.ndarray:
+        """float64 (n,): path length (cells) each robot still has to travel to its goal; 0 if none."""
+        out = np.zeros(self.n)
+        for i in range(self.n):
+            k, end = self._path_idx[i], self._path_len[i]
+            if self._goal[i] < 0 or k + 1 >= end:
+                continue
+            p = self._path[i, k:end]
+            steps = np.hypot(np.diff(p // self.w), np.diff(p % self.w))
+            out[i] = max(0.0, float(steps.sum()) - float(self._seg_prog[i]))
+        return out
+
+    def goals(self) -> np.ndarray:
+        """int64 (n, 2): each robot's current goal cell, (-1, -1) for none."""
+        g = self._goal
+        return np.where(g[:, None] >= 0, np.stack([g // self.w, g % self.w], axis=1), -1)
+
+    def teammates(self, robot: int) -> dict[str, np.ndarray]:
+        """What `robot` last heard from each teammate (itself included, heard now).
+
+        cell / goal: (n, 2) (row, col), -1 where never heard or no goal; age_s: (n,) seconds
+        since it heard them, inf where never.
+        """
+        cell, goal, tick = self._heard_cell[robot], self._heard_goal[robot], self._heard_tick[robot]
+
+        def rc(flat):
+            return np.where(flat[:, None] >= 0, np.stack([flat // self.w, flat % self.w], axis=1), -1)
+
+        age = np.where(tick >= 0, (self._tick - tick) * self.config.dt_s, np.inf)
+        return {"cell": rc(cell), "goal": rc(goal), "age_s": age}
+
+    def trajectory(self, robot: int) -> np.ndarray:
+        """(ticks + 1, 2) cells the robot stood on at every tick so far."""
+        t = self._trail[robot, : self._tick + 1]
+        return np.stack([t // self.w, t % self.w], axis=1)
+
+    def path(self, robot: int) -> np.ndarray:
+        """(k, 2) cells of the robot's current path, from the cell it is leaving."""
+        p = self._path[robot, self._path_idx[robot] : self._path_len[robot]]
+        return np.stack([p // self.w, p % self.w], axis=1)
+
+
+    # --------------------------------------------------------------- metrics
+    def coverage(self) -> float:
+        known_free = (self._global == FREE) & self._reachable
+        return float(known_free.sum()) / self._n_reachable
+
+    def running_metrics(self) -> dict[str, float]:
+        """The cheap scalar metrics so far: time_s, distance_m, decisions, coverage."""
+        return {"time_s": self.time_s, "distance_m": float(self._distance.sum() * self.grid.resolution),
+                "decisions": self._decisions, "coverage": self._progress[self._tick] / self._n_reachable}
+
+    def metrics(self) -> EpisodeMetrics:
+        cfg = self.config
+        res = self.grid.resolution
+        own = [float(((self._own[i] != 0) & (self._truth == 0) & self._reachable).sum()) / self._n_reachable
+               for i in range(self.n)]
+        t = np.arange(self._tick + 1) * cfg.dt_s
+        return EpisodeMetrics(
+            time_s=self._tick * cfg.dt_s,
+            distance_m=float(self._distance.sum() * res),
+            robot_distance_m=tuple(float(d * res) for d in self._distance),
+            coverage=self.coverage(),
+            decisions=self._decisions,
+            overlap=sum(own) - 1.0,
+            completed=self._terminated,
+            truncated=self._truncated,
+            progress_t=t,
+            progress_coverage=self._progress[: self._tick + 1] / self._n_reachable,
+        )
