@@ -19,6 +19,7 @@ import math
 import pathlib
 import random
 import time
+import warnings
 from collections import deque
 
 import numpy as np
@@ -176,7 +177,9 @@ class Trainer:
                                  ws.capacity, seed=self.cfg.seed, mask_key=action_mask_key(self.cfg.model),
                                  team_sizes=ws.team_sizes, progress=self.cfg.progress)
         self.warm_start_report = dagger.run(self.actor, self.opt_actor)
-        self.updater.init_()
+        with warnings.catch_warnings():  # SoftUpdate copied the targets at construction: copy them again
+            warnings.filterwarnings("ignore", "Updated already initialized")
+            self.updater.init_()
 
     def extend(self, batch) -> None:
         self.counters["frames"] += batch.numel()
