@@ -117,11 +117,13 @@ class ExplorationCore:
         return self.world
 
     # --------------------------------------------------------- observations
-    def observe(self, distances: bool = False, candidates: int = 0) -> dict[str, np.ndarray]:
+    def observe(self, distances: bool = False, candidates: int = 0, fresh: dict[int, int] | None = None,
+                acting_robots=None) -> dict[str, np.ndarray]:
         """Fresh numpy arrays of the current state (nothing aliases the world); see `observe`."""
         if candidates and self._builder is None:
             self._builder = CandidateBuilder()
-        return observe(self._world(), distances, candidates, self._builder)
+        return observe(self._world(), distances, candidates, self._builder, fresh=fresh,
+                       acting_robots=acting_robots)
 
     def metrics(self) -> tuple[EpisodeMetrics | None, dict[str, float]]:
         """Running scalar metrics; the full EpisodeMetrics (and overlap) once the episode is over."""
@@ -132,8 +134,9 @@ class ExplorationCore:
         return None, {**world.running_metrics(), "overlap": math.nan}  # overlap costs n map passes
 
     # --------------------------------------------------------------- actions
-    def goals(self, action, invalid: str = "raise") -> tuple[dict[int, int], list[int]]:
-        """The world's goals from one flat cell index per robot; only acting robots count.
+    def goals(self, action, invalid: str = "raise", robots=None) -> tuple[dict[int, int], list[int]]:
+        """The world's goals from one flat cell index per robot; only acting robots count
+        (``robots``: those of them that decide now, default every asking robot).
 
         An acting robot's cell must be one of its frontier targets: ``invalid="raise"`` raises a
         ValueError naming the robot and the cell; ``"nearest"`` replaces it by the target nearest
@@ -146,7 +149,7 @@ class ExplorationCore:
                              f"(shape {np.shape(action)})")
         goals, replaced = {}, []
         size = self.h * self.w
-        for i in world.asking:
+        for i in world.asking if robots is None else robots:
             cells = world.targets(i).cells
             value = a[i]
             ok = float(value).is_integer() and 0 <= value < size

@@ -30,7 +30,7 @@ AGE_CAP_S = 1.0e4
 
 def observe(world: ExplorationWorld, distances: bool = False, candidates: int = 0,
             builder: CandidateBuilder | None = None, fresh: dict[int, int] | None = None,
-            token_robots=None) -> dict[str, np.ndarray]:
+            token_robots=None, acting_robots=None) -> dict[str, np.ndarray]:
     """The env's observation arrays of `world` (key meanings: `tbde.envs.torchrl_env`); fresh copies.
 
     Shared by the envs and by learned methods that drive an `ExplorationWorld` directly.
@@ -43,6 +43,8 @@ def observe(world: ExplorationWorld, distances: bool = False, candidates: int = 
     (cells) that robots chose earlier in this decision round; a robot's tokens count those of the
     teammates it is in contact with (decisions in turn, as the coordinated baselines make them).
     ``token_robots``: the acting robots that get tokens (default all; a turn needs only its own).
+    ``acting_robots``: the robots marked acting (default ``world.asking``; a turn: the one deciding).
+    A teammate in contact that chose in ``fresh`` shows that goal in "teammate_goal" (it said so).
     """
     n, h, w = world.n, world.h, world.w
     cells = world.cells()
@@ -51,7 +53,11 @@ def observe(world: ExplorationWorld, distances: bool = False, candidates: int = 
     mate_cell = np.stack([m["cell"] for m in mates]).astype(np.int64)
     mate_goal = np.stack([m["goal"] for m in mates]).astype(np.int64)
     mate_age = np.minimum(np.stack([m["age_s"] for m in mates]), AGE_CAP_S).astype(np.float32)
-    asking = world.asking
+    asking = world.asking if acting_robots is None else [i for i in acting_robots if i in world.asking]
+    for j, goal in (fresh or {}).items():  # what teammates in contact just claimed, they told
+        heard_now = mate_age[:, j] == 0.0
+        heard_now[j] = True
+        mate_goal[heard_now, j] = divmod(int(goal), w)
     acting = np.zeros((n, 1), dtype=bool)
     mask = np.zeros((n, h * w), dtype=bool)
     dist = np.zeros((n, h * w), dtype=np.float32) if distances else None

@@ -37,6 +37,12 @@ Keys (compact: maps uint8, masks bool; ~0.25 MB per observation at 222 x 222 wit
 - "done" / "terminated" / "truncated": bool (1,) at the root (the VMAS convention; collectors and
   losses expand them to the agents).
 
+Decisions in turn (``turns=True``): when several robots ask at once, each env step is one robot's
+decision (the lowest index first), the only one acting; its observation holds the goals that
+teammates in contact chose earlier in the round (in "teammate_goal" and in its candidate tokens),
+exactly what the coordinated baselines see. The world runs only after the last one: the steps
+before it have reward 0, "elapsed_s" 0 and are never done.
+
 Actions of non-acting agents are ignored; an acting agent's cell outside its mask raises
 ValueError. The spec's mask follows the observation after every reset and step, so
 ``env.rand_action()`` picks valid cells. Batched copies (ParallelEnv) and collectors' default
@@ -82,15 +88,19 @@ class ExplorationEnv(EnvBase):
     defaults). `seed`: seeds the Generator (None: fresh entropy). `distances`: also emit the
     planner's path lengths ("target_distance", "goal_distance"). `candidates=k`: also each acting
     robot's k nearest frontier targets as tokens ("candidate_features", "candidate_cells",
-    "candidate_mask"; `tbde.world.candidates`), for the candidate policy.
+    "candidate_mask"; `tbde.world.candidates`), for the candidate policy. `turns`: decisions in
+    turn (module docstring).
 
     ``env.world`` is the current episode's ExplorationWorld; ``env.world.metrics()`` stays
     available after a done until the next reset.
     """
 
     def __init__(self, maps: MapSource, config: WorldConfig | None = None, seed: int | None = None,
-                 device="cpu", distances: bool = False, candidates: int = 0):
+                 device="cpu", distances: bool = False, candidates: int = 0, turns: bool = False):
         super().__init__(device=device, batch_size=torch.Size([]))
+        self.turns = bool(turns)
+        self._round: dict[int, int] = {}  # turns: goals chosen so far in this decision round
+        self._queue: list[int] = []  # turns: the asking robots still to decide, in order
         self.core = ExplorationCore(maps, config, seed)
         self.distances = bool(distances)
         if isinstance(candidates, bool) or not isinstance(candidates, int) or not 0 <= candidates <= 1024:
@@ -186,8 +196,18 @@ class ExplorationEnv(EnvBase):
     def _set_seed(self, seed: int | None) -> None:
         self.core.seed(seed)
 
+    def _start_round(self) -> None:
+        world = self.core.world
+        self._round = {}
+        self._queue = [] if world.done else list(world.asking)
+
     def _observation(self) -> TensorDict:
-        td = observation_tensordict(self.core.observe(self.distances, self.candidates))
+        if self.turns:
+            arrays = self.core.observe(self.distances, self.candidates, fresh=self._round,
+                                       acting_robots=self._queue[:1])
+        else:
+            arrays = self.core.observe(self.distances, self.candidates)
+        td = observation_tensordict(arrays)
         self.full_action_spec[ACTION].update_mask(td.get(("agents", "action_mask")))
         _, metrics = self.core.metrics()
         td[METRICS] = TensorDict({
@@ -198,6 +218,7 @@ class ExplorationEnv(EnvBase):
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         self.core.reset()
+        self._start_round()
         td = self._observation()
         td[REWARD_TERMS] = TensorDict({k: torch.zeros(1) for k in REWARD_TERM_NAMES})
         td["elapsed_s"] = torch.zeros(1)
@@ -206,8 +227,17 @@ class ExplorationEnv(EnvBase):
         return td.to(self.device) if self.device != torch.device("cpu") else td
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        action = tensordict.get(ACTION)
-        result, _ = self.core.step(action.detach().to("cpu").numpy())
+        action = tensordict.get(ACTION).detach().to("cpu").numpy()
+        if not self.turns:
+            result, _ = self.core.step(action)
+        else:
+            goals, _ = self.core.goals(action, robots=self._queue[:1])
+            self._round.update(goals)
+            self._queue.pop(0)
+            if self._queue:  # the next robot's turn: the world has not moved
+                return self._turn_step()
+            result = self.core.world.step(self._round)
+            self._start_round()
         td = self._observation()
         n = self.n_agents
         td[REWARD] = torch.full((n, 1), result.reward, dtype=torch.float32)
@@ -221,6 +251,15 @@ class ExplorationEnv(EnvBase):
             "terminated": torch.tensor([terminated]),
             "truncated": torch.tensor([truncated]),
         })
+        return td.to(self.device) if self.device != torch.device("cpu") else td
+
+    def _turn_step(self) -> TensorDictBase:
+        td = self._observation()
+        td[REWARD] = torch.zeros((self.n_agents, 1), dtype=torch.float32)
+        td[REWARD_TERMS] = TensorDict({k: torch.zeros(1) for k in REWARD_TERM_NAMES})
+        td["elapsed_s"] = torch.zeros(1)
+        false = torch.zeros(1, dtype=torch.bool)
+        td.update({"done": false, "terminated": false.clone(), "truncated": false.clone()})
         return td.to(self.device) if self.device != torch.device("cpu") else td
 
 

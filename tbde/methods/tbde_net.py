@@ -2,10 +2,10 @@
 
 It builds the observation with the env's own builder (`tbde.envs.observation`), so the evaluated
 policy sees what the trained one saw, and returns the masked argmax (the paper's test-time rule)
-or a sample with ``greedy=False``. The pixel-head model runs once per decision step for every
-robot (as in training, so the LSTM state advances for all); the candidate model decides robot by
-robot, each seeing the goals that teammates in contact chose before it. Each robot's policy sees
-only its own view.
+or a sample with ``greedy=False``. With ``model.turns`` (the default) the robots decide one by one,
+each seeing the goals that teammates in contact chose before it, as in the training env's turns;
+otherwise all at once (the paper). Each robot's policy sees only its own view, and an LSTM's state
+advances only on the robot's own decisions.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from tbde.envs.keys import ACTION, IS_INIT, RECURRENT_C, RECURRENT_H, next_key
 from tbde.envs.observation import observation_tensordict, observe
 from tbde.methods.base import Method
 from tbde.modules.checkpoint import load_policy
-from tbde.modules.factory import env_candidates
+from tbde.modules.factory import decides_in_turn, env_candidates
 from tbde.modules.memory import find_lstm
 from tbde.modules.policy import uses_distances
 from tbde.world.candidates import CandidateBuilder
@@ -44,18 +44,19 @@ class PolicyMethod(Method):
             checkpoint = str(SHIPPED_CHECKPOINT)
 
         policy, meta = load_policy(checkpoint, device)
-        k = env_candidates(meta["model"])
-        self._setup(policy, int(meta["n_agents"]), tuple(meta["map_shape"]), greedy, device, k)
+        self._setup(policy, int(meta["n_agents"]), tuple(meta["map_shape"]), greedy, device,
+                    env_candidates(meta["model"]), decides_in_turn(meta["model"]))
 
     @classmethod
     def from_policy(cls, policy, n_agents: int, map_shape: tuple[int, int], greedy: bool = True,
-                    device: str = "cpu", candidates: int = 0) -> PolicyMethod:
+                    device: str = "cpu", candidates: int = 0, turns: bool = True) -> PolicyMethod:
         self = cls.__new__(cls)
-        self._setup(policy, int(n_agents), tuple(map_shape), greedy, device, candidates)
+        self._setup(policy, int(n_agents), tuple(map_shape), greedy, device, candidates, turns)
         return self
 
     def _setup(self, policy, n_agents: int, map_shape: tuple[int, int], greedy: bool, device: str,
-               candidates: int) -> None:
+               candidates: int, turns: bool) -> None:
+        self.turns = bool(turns)
         self.policy, self.n_agents, self.map_shape = policy, n_agents, map_shape
         self.candidates = candidates  # the candidate policy's tokens per robot (0: the pixel head)
         self._builder = CandidateBuilder() if candidates else None
@@ -89,9 +90,14 @@ class PolicyMethod(Method):
     def goals(self, world: ExplorationWorld) -> dict[int, int]:
         if self._first:
             self.check_task(world.n, (world.h, world.w))
-        if self.candidates:
+        if self.turns:
             return self._goals_in_turn(world)
-        td = observation_tensordict(observe(world, self.distances), device=self.device)
+        action = self._act(observation_tensordict(observe(world, self.distances, self.candidates,
+                                                          self._builder), device=self.device))
+        return {i: int(action[i]) for i in world.asking}
+
+    def _act(self, td) -> torch.Tensor:
+        """The policy's actions (n,) on one observation; the recurrent state carried on."""
         if self._state is not None:
             td.set(RECURRENT_H, self._state[0])
             td.set(RECURRENT_C, self._state[1])
@@ -102,18 +108,14 @@ class PolicyMethod(Method):
         if self._state is not None:
             self._state = (out.get(next_key(RECURRENT_H)), out.get(next_key(RECURRENT_C)))
         self._first = False
-        action = out.get(ACTION).cpu()
-        return {i: int(action[i]) for i in world.asking}
+        return out.get(ACTION).cpu()
 
     def _goals_in_turn(self, world: ExplorationWorld) -> dict[int, int]:
-        """The candidate policy decides robot by robot: each sees the goals that teammates in
-        contact chose before it in this round (in its tokens), as the coordinated baselines do."""
+        """Robot by robot, as the training env's turns: each is the only one acting and sees the
+        goals that teammates in contact chose before it in this round, as the coordinated baselines do."""
         chosen: dict[int, int] = {}
-        kind = InteractionType.DETERMINISTIC if self.greedy else InteractionType.RANDOM
         for i in world.asking:
-            arrays = observe(world, False, self.candidates, self._builder, fresh=chosen, token_robots=[i])
-            with torch.no_grad(), set_interaction_type(kind):
-                out = self.policy(observation_tensordict(arrays, device=self.device))
-            chosen[i] = int(out.get(ACTION)[i])
-        self._first = False
+            arrays = observe(world, self.distances, self.candidates, self._builder, fresh=chosen,
+                             acting_robots=[i])
+            chosen[i] = int(self._act(observation_tensordict(arrays, device=self.device))[i])
         return chosen

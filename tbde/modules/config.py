@@ -69,6 +69,9 @@ class ModelConfig:
     # frontier candidates as tokens (tbde.modules.candidates; any map size and team size)
     action_head: str = "map"
     candidates: int = 32  # action_head=candidates: the nearest targets each robot scores
+    # decisions in turn (training and evaluation): each asking robot decides after the earlier ones
+    # and sees the goals its teammates in contact just chose; false: all at once (the paper)
+    turns: bool = True
     encoder: str = "transformer"  # transformer (TBDE-Net's MFE) | cnn (DME-DRL-style)
     memory: str = "lstm"  # lstm | none (feed-forward head)
     share_params: bool = False  # false: one policy and one critic per robot (MADDPG); true: one for the team

@@ -66,6 +66,11 @@ def env_candidates(cfg: ModelConfig | Mapping) -> int:
     return cfg.candidates if cfg.action_head == "candidates" else 0
 
 
+def decides_in_turn(cfg: ModelConfig | Mapping) -> bool:
+    """Whether the model's robots decide one after another (``model.turns``; old checkpoints: yes)."""
+    return bool(model_config(cfg).turns)
+
+
 def action_mask_key(cfg: ModelConfig | Mapping):
     """The key of the mask the model's actions are drawn under (the loss's ``action_mask``)."""
     return CANDIDATE_ACTION_MASK if model_config(cfg).action_head == "candidates" else ACTION_MASK

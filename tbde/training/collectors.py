@@ -19,9 +19,10 @@ class EnvFactory:
     (episode-start flags, the episode return and, for an LSTM policy, its recurrent-state primer)."""
 
     def __init__(self, maps: list[GridMap], world: WorldConfig, policy, n_agents: int, seed: int,
-                 rng_state: dict | None = None, candidates: int = 0):
+                 rng_state: dict | None = None, candidates: int = 0, turns: bool = False):
         self.maps, self.world, self.seed, self.rng_state = maps, world, seed, rng_state
         self.candidates = candidates  # the candidate policy's tokens per robot
+        self.turns = turns  # decisions in turn
         self.distances = uses_distances(policy)  # the model's extra observation keys
         self.transforms = [InitTracker(), RewardSum(in_keys=[REWARD], out_keys=[EPISODE_REWARD])]
         if find_lstm(policy) is not None:
@@ -29,7 +30,7 @@ class EnvFactory:
 
     def __call__(self) -> TransformedEnv:
         env = ExplorationEnv(self.maps, self.world, seed=self.seed, distances=self.distances,
-                             candidates=self.candidates)
+                             candidates=self.candidates, turns=self.turns)
         if self.rng_state is not None:
             env.core.rng.bit_generator.state = self.rng_state
         return TransformedEnv(env, Compose(*[t.clone() for t in self.transforms]))

@@ -20,9 +20,9 @@ class HeldOutEvaluation:
     """
 
     def __init__(self, maps: list[GridMap], world: WorldConfig, start_seed: int, n_agents: int,
-                 map_shape: tuple[int, int], device, candidates: int = 0):
+                 map_shape: tuple[int, int], device, candidates: int = 0, turns: bool = False):
         self.maps, self.world, self.start_seed = maps, world, start_seed
-        self.candidates = candidates
+        self.candidates, self.turns = candidates, turns
         self.n_agents, self.map_shape, self.device = n_agents, map_shape, device
         self.nearest: list[EpisodeMetrics] | None = None
         self.random: list[EpisodeMetrics] | None = None
@@ -32,7 +32,7 @@ class HeldOutEvaluation:
 
     def evaluate(self, actor) -> dict:
         method = PolicyMethod.from_policy(actor, self.n_agents, self.map_shape, device=str(self.device),
-                                          candidates=self.candidates)
+                                          candidates=self.candidates, turns=self.turns)
         if self.nearest is None:
             self.nearest = [self._episode(NearestFrontier(), k) for k in range(len(self.maps))]
         if self.random is None:

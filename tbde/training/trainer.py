@@ -30,7 +30,7 @@ from torchrl.objectives import SoftUpdate
 
 from tbde.envs.keys import DONE, EPISODE_REWARD, METRICS, TERMINATED, next_key
 from tbde.modules.checkpoint import check_compatible, load_checkpoint, save_checkpoint
-from tbde.modules.factory import action_mask_key, build_actor_critic, env_candidates
+from tbde.modules.factory import action_mask_key, build_actor_critic, decides_in_turn, env_candidates
 from tbde.objectives import MADDPGLoss
 from tbde.training import checkpoints
 from tbde.training.collectors import EnvFactory, make_collector, worker_seed
@@ -83,7 +83,8 @@ class Trainer:
                            for k in range(cfg.train_maps.count)]
         eval_maps = [random_map(cfg.eval.map_seed + k, size=cfg.map_size) for k in range(cfg.eval.n_maps)]
         self.held_out = HeldOutEvaluation(eval_maps, cfg.env, cfg.eval.start_seed, self.n, self.map_shape,
-                                          self.device, candidates=env_candidates(cfg.model))
+                                          self.device, candidates=env_candidates(cfg.model),
+                                          turns=decides_in_turn(cfg.model))
         self.actor, self.critic = build_actor_critic(cfg.model, self.map_shape, self.n)
         self.actor.to(self.device)
         self.critic.to(self.device)
@@ -161,7 +162,7 @@ class Trainer:
         factories = [
             EnvFactory(self.train_maps, self.cfg.env, self.actor, self.n, worker_seed(self.cfg.seed, w),
                        states[w] if states is not None and w < len(states) else None,
-                       candidates=env_candidates(self.cfg.model))
+                       candidates=env_candidates(self.cfg.model), turns=decides_in_turn(self.cfg.model))
             for w in range(self.cfg.collector.workers)
         ]
         collector, self.env = make_collector(self.cfg.collector, factories, self.actor, self.device)
@@ -175,7 +176,8 @@ class Trainer:
         dagger = DAggerWarmStart(self.train_maps, self.cfg.env, ws.teacher, env_candidates(self.cfg.model),
                                  ws.episodes, ws.beta_episodes, ws.updates_per_episode, ws.batch_size,
                                  ws.capacity, seed=self.cfg.seed, mask_key=action_mask_key(self.cfg.model),
-                                 team_sizes=ws.team_sizes, progress=self.cfg.progress)
+                                 team_sizes=ws.team_sizes, progress=self.cfg.progress,
+                                 turns=decides_in_turn(self.cfg.model))
         self.warm_start_report = dagger.run(self.actor, self.opt_actor)
         with warnings.catch_warnings():  # SoftUpdate copied the targets at construction: copy them again
             warnings.filterwarnings("ignore", "Updated already initialized")

@@ -55,13 +55,14 @@ class DAggerWarmStart:
 
     def __init__(self, maps: list[GridMap], world: WorldConfig, teacher: str, candidates: int, episodes: int,
                  beta_episodes: int, updates_per_episode: int, batch_size: int, capacity: int, seed: int,
-                 mask_key=ACTION_MASK, team_sizes=(), progress: bool = False):
+                 mask_key=ACTION_MASK, team_sizes=(), progress: bool = False, turns: bool = True):
         self.maps, self.world, self.teacher_name = maps, world, teacher
         self.candidates, self.episodes, self.beta_episodes = candidates, episodes, max(1, beta_episodes)
         self.updates, self.batch_size, self.capacity = updates_per_episode, batch_size, capacity
         self.rng = random.Random(seed)
         self.seed = seed
         self.mask_key = mask_key
+        self.turns = turns  # the learner decides in turn, as in the training env
         self.progress = progress
         self.team_sizes = list(team_sizes) or [world.n_robots]
         self.data: dict[int, list[tuple[TensorDict, torch.Tensor]]] = {}  # per team size (they stack apart)
@@ -74,15 +75,17 @@ class DAggerWarmStart:
         world.reset(seed=self.seed * 100_003 + k)
         teacher = make_method(self.teacher_name)
         teacher.reset(world.n)
-        learner = PolicyMethod.from_policy(actor, world.n, (world.h, world.w), candidates=self.candidates)
+        learner = PolicyMethod.from_policy(actor, world.n, (world.h, world.w), candidates=self.candidates,
+                                           turns=self.turns)
         learner.reset(world.n)
         agree = []
         while not world.done:
             goals = teacher.goals(world)  # in turn: later robots see the earlier ones' fresh goals
             earlier: dict[int, int] = {}
             for i in world.asking:  # each robot's decision, with the claims the teacher's order made
-                arrays = observe(world, False, self.candidates, self.builder, fresh=earlier,
-                                 token_robots=[i])
+                arrays = observe(world, False, self.candidates, self.builder,
+                                 fresh=earlier if self.turns else None, token_robots=[i],
+                                 acting_robots=[i] if self.turns else None)
                 labels = torch.full((world.n,), -1, dtype=torch.int64)
                 labels[i] = goals[i]
                 self._store(observation_tensordict(arrays).select(*self.keys, strict=False), labels)
