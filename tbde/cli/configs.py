@@ -13,7 +13,7 @@ from hydra.core.config_store import ConfigStore
 from tbde.evaluation.config import EvalConfig, ExploreConfig, ProtocolConfig
 from tbde.methods.config import METHODS, method_schema
 from tbde.modules.config import ModelConfig
-from tbde.objectives.config import MADDPGConfig
+from tbde.objectives.config import AlgoConfig, MADDPGConfig, PPOConfig
 from tbde.training.config import CollectorConfig, LoggerConfig, TrainConfig, TrainerConfig
 from tbde.world.config import WorldConfig
 
@@ -22,12 +22,14 @@ CONFIG_DIR = str(pathlib.Path(__file__).resolve().parents[2] / "configs")
 
 def register() -> None:
     cs = ConfigStore.instance()
-    cs.store(name="train_schema", node=TrainConfig)
+    # the algo node is the base type, so algo=maddpg or algo=ppo can be merged into it
+    cs.store(name="train_schema", node=TrainConfig(algo=AlgoConfig()))
     cs.store(name="eval_schema", node=EvalConfig)
     cs.store(name="explore_schema", node=ExploreConfig)
     cs.store(group="env", name="default", node=WorldConfig)
     cs.store(group="model", name="tbde", node=ModelConfig)
     cs.store(group="algo", name="maddpg", node=MADDPGConfig)
+    cs.store(group="algo", name="ppo", node=PPOConfig)
     cs.store(group="trainer", name="default", node=TrainerConfig)
     cs.store(group="collector", name="default", node=CollectorConfig)
     cs.store(group="logger", name="wandb", node=LoggerConfig)

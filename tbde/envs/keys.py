@@ -51,6 +51,8 @@ METRICS = "metrics"
 #: Scalar episode metrics written into every step (running values; final ones at the end).
 METRIC_FLOAT_NAMES = ("time_s", "distance_m", "coverage", "overlap")
 METRIC_INT_NAMES = ("decisions",)
+#: Privileged for actors (the true coverage uses the ground truth): read by centralised critics only.
+METRIC_COVERAGE, METRIC_TIME_S = (METRICS, "coverage"), (METRICS, "time_s")
 DONE, TERMINATED, TRUNCATED = "done", "terminated", "truncated"
 IS_INIT = "is_init"
 
@@ -64,6 +66,10 @@ CANDIDATE_ACTION_MASK = (AGENTS, "candidate_action_mask")
 RECURRENT_H = (AGENTS, "recurrent_state_h")
 RECURRENT_C = (AGENTS, "recurrent_state_c")
 STATE_ACTION_VALUE = (AGENTS, "state_action_value")
+#: PPO: the value critic's V per robot, and GAE's advantage and value target.
+STATE_VALUE = (AGENTS, "state_value")
+ADVANTAGE = (AGENTS, "advantage")
+VALUE_TARGET = (AGENTS, "value_target")
 
 # ---------------------------------------------------------------- written by collectors and samplers
 AGENT_DONE = (AGENTS, "done")

@@ -39,8 +39,8 @@ def _point_layer(cells: torch.Tensor, h: int, w: int) -> torch.Tensor:
     valid = (cells[..., 0] >= 0) & (cells[..., 1] >= 0)
     idx = (cells[..., 0].clamp(0, h - 1) * w + cells[..., 1].clamp(0, w - 1)).long()
     out = torch.zeros(*cells.shape[:-2], h * w, device=cells.device)
-    out.scatter_add_(-1, idx, valid.float())
-    return out.clamp_(max=1.0).reshape(*cells.shape[:-2], h, w)
+    out = out.scatter_add(-1, idx, valid.float())  # out of place: GAE runs the critic under vmap
+    return out.clamp(max=1.0).reshape(*cells.shape[:-2], h, w)
 
 
 class MapTokens(nn.Module):
@@ -159,6 +159,46 @@ class CandidateCritic(nn.Module):
         return self.head(self.decoder(tok, mem)).reshape(*lead, n, 1)
 
 
+class CandidateValue(nn.Module):
+    """``forward(global_map, cells, goals, acting, coverage, time_s)`` -> V (..., n, 1), PPO's
+    centralised value: robot tokens (position, goal, acting) with the team's true coverage and the
+    clock (privileged: the coverage is measured on the ground truth) attend to the global map's
+    tokens and to each other; one shared head reads each robot's token."""
+
+    def __init__(self, d_model: int = 64, n_heads: int = 4, n_layers: int = 2, grid: int = 8,
+                 hidden: int = 128):
+        super().__init__()
+        self.map_tokens = MapTokens(d_model, grid)
+        self.robot = make_mlp(8, (hidden, d_model), activate_last=False)
+        self.decoder = _decoder(d_model, n_heads, hidden, n_layers)
+        self.head = make_mlp(d_model, (hidden, 1), activate_last=False)
+
+    def forward(self, global_map, cells, goals, acting, coverage, time_s):
+        h, w = global_map.shape[-2:]
+        none = torch.full_like(cells[..., :1, :], -1)
+        mem = self.map_tokens(global_map, none[..., 0, :], cells)
+        scale = torch.tensor([h, w], device=cells.device, dtype=torch.float32)
+        has_goal = (goals[..., :1] >= 0).float()
+        n = cells.shape[-2]
+        team = torch.cat([coverage, time_s / 100.0], -1).unsqueeze(-2).expand(*cells.shape[:-1], 2)
+        tok = self.robot(torch.cat([cells.float() / scale, goals.clamp(min=0).float() / scale * has_goal,
+                                    has_goal, acting.float(), team], -1))
+        tok, lead = _flat(tok, 2)
+        mem, _ = _flat(mem, 2)
+        return self.head(self.decoder(tok, mem)).reshape(*lead, n, 1)
+
+
+def make_candidate_value(d_model: int = 64, n_heads: int = 4, n_layers: int = 2, grid: int = 8,
+                         hidden: int = 128) -> TensorDictModule:
+    """PPO's centralised value critic as a TensorDictModule writing ("agents", "state_value")."""
+    return TensorDictModule(
+        CandidateValue(d_model, n_heads, n_layers, grid, hidden),
+        in_keys=[keys.GLOBAL_MAP, keys.STATE_CELLS, keys.STATE_GOALS, keys.ACTING, keys.METRIC_COVERAGE,
+                 keys.METRIC_TIME_S],
+        out_keys=[keys.STATE_VALUE],
+    )
+
+
 def make_candidate_actor_critic(d_model: int = 64, n_heads: int = 4, n_layers: int = 2, grid: int = 8,
                                 hidden: int = 128):
     """(actor, critic) as TorchRL modules: a ProbabilisticActor (masked categorical over the
@@ -172,6 +212,7 @@ def make_candidate_actor_critic(d_model: int = 64, n_heads: int = 4, n_layers: i
         out_keys=[keys.ACTION],
         distribution_class=MaskedCategorical,
         log_prob_key=keys.ACTION_LOG_PROB,
+        return_log_prob=True,  # PPO's importance ratios need the behaviour policy's log-probability
         default_interaction_type=InteractionType.RANDOM,
     )
     critic = TensorDictModule(

@@ -14,6 +14,9 @@ import pathlib
 
 import torch
 
+from tbde.modules.config import ModelConfig
+from tbde.world.config import ConfigError
+
 FORMAT = "tbde-checkpoint/1"
 
 
@@ -49,16 +52,21 @@ def check_compatible(
 ) -> None:
     """Raise CheckpointError listing every field where ``ckpt`` differs from the requested model."""
     problems = []
-    if int(ckpt["n_agents"]) != int(n_agents):
+    saved = ckpt["model"]
+    try:  # the saved model with today's defaults for fields it predates
+        saved = ModelConfig.from_dict(saved).to_dict()
+    except ConfigError as err:
+        problems.append(f"model: {err}")
+    any_size = saved.get("action_head") == "candidates"  # one copy of the weights for any team and map
+    if int(ckpt["n_agents"]) != int(n_agents) and not any_size:
         problems.append(
             f"team size: {source} has {ckpt['n_agents']} robots, the run asks for {n_agents} "
             "(one policy and critic per robot)"
         )
-    if tuple(ckpt["map_shape"]) != tuple(map_shape):
+    if tuple(ckpt["map_shape"]) != tuple(map_shape) and not any_size:
         problems.append(
             f"map shape: {source} was built for {tuple(ckpt['map_shape'])}, the maps are {tuple(map_shape)}"
         )
-    saved = ckpt["model"]
     for key in sorted(set(saved) | set(model_cfg)):
         if saved.get(key) != model_cfg.get(key):
             problems.append(

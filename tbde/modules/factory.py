@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 from tbde.envs.keys import ACTION_MASK, CANDIDATE_ACTION_MASK
-from tbde.modules.candidates import make_candidate_actor_critic
+from tbde.modules.candidates import make_candidate_actor_critic, make_candidate_value
 from tbde.modules.config import ModelConfig
 from tbde.modules.critic import make_critic
 from tbde.modules.policy import make_policy
@@ -58,6 +58,15 @@ def build_actor_critic(cfg: ModelConfig | Mapping, map_shape: tuple[int, int], n
         **enc,
     )
     return actor, critic
+
+
+def build_value(cfg: ModelConfig | Mapping):
+    """PPO's centralised value critic V(s) per robot (the candidate model only, sized like its actor)."""
+    cfg = model_config(cfg)
+    if cfg.action_head != "candidates":
+        raise ValueError("algo=ppo needs model.action_head=candidates (model=tbde_candidates); the pixel "
+                         f"head ({cfg.action_head!r}) trains with algo=maddpg")
+    return make_candidate_value(cfg.d_model, cfg.n_heads, cfg.n_layers, cfg.grid, cfg.mlp_hidden[0])
 
 
 def env_candidates(cfg: ModelConfig | Mapping) -> int:

@@ -14,7 +14,7 @@ import random
 
 import torch
 
-from tbde.modules.checkpoint import CheckpointError
+from tbde.modules.checkpoint import CheckpointError, check_compatible, load_checkpoint
 
 #: The value estimator's constants (gamma, lambda) come from the config, so a resumed run may change them.
 ESTIMATOR_PREFIX = "_value_estimator."
@@ -73,6 +73,18 @@ def restore(trainer, ckpt: dict, source: str) -> None:
         trainer.replay_rng.set_state(rng["replay"])
     if "replay" in ckpt:
         trainer.replay.load_state_dict(ckpt["replay"])
+
+
+def init_actor(trainer, path: str) -> None:
+    """Start a new run from the actor of the checkpoint at ``path`` (``init=``): its weights only."""
+    ckpt = load_checkpoint(path)
+    check_compatible(ckpt, dataclasses.asdict(trainer.cfg.model), trainer.n, trainer.map_shape,
+                     source=f"init checkpoint {path}")  # a candidate model: any team size and map
+    try:
+        trainer.actor.load_state_dict(ckpt["actor"])
+    except RuntimeError as err:
+        raise CheckpointError(f"init checkpoint {path}: its actor does not fit this model: {err}") from err
+    trainer.learner.after_warm_start()  # the targets copy the loaded actor
 
 
 def prune(folder: pathlib.Path, keep: int) -> None:

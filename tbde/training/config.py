@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 from tbde.methods.registry import CLASSICAL_METHODS
 from tbde.modules.config import ModelConfig
-from tbde.objectives.config import MADDPGConfig
+from tbde.objectives.config import AlgoConfig, MADDPGConfig
 from tbde.world.config import WorldConfig, need, one_of
 
 LOGGER_BACKENDS = ("wandb", "csv")
@@ -145,11 +145,12 @@ class TrainConfig:
     device: str = "auto"  # auto (cuda if available) | cpu | cuda | cuda:1
     map_size: int = 222
     resume: str | None = None  # a checkpoint to continue from
+    init: str | None = None  # a checkpoint whose actor starts this new run (e.g. the shipped one)
     out: str | None = None  # None: Hydra's run folder
     progress: bool = True
     env: WorldConfig = field(default_factory=WorldConfig)
     model: ModelConfig = field(default_factory=ModelConfig)
-    algo: MADDPGConfig = field(default_factory=MADDPGConfig)
+    algo: AlgoConfig = field(default_factory=MADDPGConfig)  # algo=maddpg | algo=ppo
     trainer: TrainerConfig = field(default_factory=TrainerConfig)
     collector: CollectorConfig = field(default_factory=CollectorConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)

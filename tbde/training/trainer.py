@@ -1,11 +1,11 @@
-"""The training loop: TBDE-Net trained with MADDPG on the exploration env (paper 4.3).
+"""The training loop: TBDE-Net trained on the exploration env, by MADDPG (paper 4.3) or PPO.
 
 ``Trainer.run`` reads top to bottom: a TorchRL collector plays episodes on the fixed training
-maps with the stochastic policy; each batch is extended into the compact trajectory replay
-buffer; ``trainer.updates_per_batch`` MADDPG updates follow, each with a ``SoftUpdate`` of the
-targets; every finished episode is logged; every ``eval.every_episodes`` the greedy policy
-explores the held-out maps against nearest and random frontier; every
-``checkpoint.every_episodes`` a checkpoint is written.
+maps with the stochastic policy; each batch goes to the objective's learner
+(`tbde.training.learners`: MADDPG's trajectory replay and soft-updated targets, or PPO's GAE over
+the fresh batch), which updates the actor and the critic; every finished episode is logged;
+every ``eval.every_episodes`` the greedy policy explores the held-out maps against nearest and
+random frontier; every ``checkpoint.every_episodes`` a checkpoint is written.
 
 Run folder: ``train.csv`` (one row per episode), ``eval.csv``, ``learning_curve.png``,
 ``checkpoints/`` (``ep<N>.pt``, ``best.pt`` for the best evaluation, ``last.pt`` at the end),
@@ -19,34 +19,27 @@ import math
 import pathlib
 import random
 import time
-import warnings
 from collections import deque
 
 import numpy as np
 import torch
 from omegaconf import OmegaConf
 from torchrl.collectors import MultiSyncCollector
-from torchrl.objectives import SoftUpdate
 
 from tbde.envs.keys import DONE, EPISODE_REWARD, METRICS, TERMINATED, next_key
 from tbde.modules.checkpoint import check_compatible, load_checkpoint, save_checkpoint
 from tbde.modules.factory import action_mask_key, build_actor_critic, decides_in_turn, env_candidates
-from tbde.objectives import MADDPGLoss
 from tbde.training import checkpoints
 from tbde.training.collectors import EnvFactory, make_collector, worker_seed
 from tbde.training.config import TrainConfig
 from tbde.training.held_out import HeldOutEvaluation
+from tbde.training.learners import TrainingError, make_learner
 from tbde.training.learning_curve import plot_learning_curve
-from tbde.training.replay import make_replay_buffer, mark_segments
 from tbde.training.run_log import RunLog, read_csv
 from tbde.training.warm_start import DAggerWarmStart
 from tbde.world.maps import random_map
 
 LOSS_COLUMNS = ("loss_actor", "loss_value", "q_mean")
-
-
-class TrainingError(RuntimeError):
-    """The run cannot go on (a non-finite loss)."""
 
 
 def resolve_device(name: str) -> torch.device:
@@ -88,17 +81,11 @@ class Trainer:
         self.actor, self.critic = build_actor_critic(cfg.model, self.map_shape, self.n)
         self.actor.to(self.device)
         self.critic.to(self.device)
-        self.loss = MADDPGLoss(self.actor, self.critic, cfg.algo)
-        self.loss.set_keys(action_mask=action_mask_key(cfg.model))
-        self.updater = SoftUpdate(self.loss, tau=cfg.algo.tau)
-        self.opt_actor = torch.optim.Adam(list(self.loss.actor_network_params.values(True, True)),
-                                          lr=cfg.algo.lr_actor)
-        self.opt_critic = torch.optim.Adam(list(self.loss.value_network_params.values(True, True)),
-                                           lr=cfg.algo.lr_critic)
-        t = cfg.trainer
-        self.replay = make_replay_buffer(t.buffer_size, t.batch_size, t.slice_len, self.map_shape,
-                                         seed=cfg.seed + 1)
-        self.replay_rng = getattr(self.replay, "_rng", None)  # the sampler's torch.Generator
+        self.learner = make_learner(cfg, self.actor, self.critic, self.map_shape, self.device)
+        # the learner's parts, as the checkpoints store them
+        self.loss, self.replay = self.learner.loss, self.learner.replay
+        self.replay_rng = self.learner.replay_rng
+        self.opt_actor, self.opt_critic = self.learner.opt_actor, self.learner.opt_critic
         self.counters = {"episodes": 0, "frames": 0, "updates": 0, "wall_s": 0.0}
         self.best = {"time_s": math.inf, "episode": None}
         self.env = None
@@ -106,6 +93,8 @@ class Trainer:
         self.last_eval_episode = None
         if ckpt is not None:
             checkpoints.restore(self, ckpt, str(cfg.resume))
+        elif cfg.init:
+            checkpoints.init_actor(self, cfg.init)
         self.log = RunLog(out, cfg.logger, cfg, self.counters["episodes"] if ckpt is not None else None)
         OmegaConf.save(OmegaConf.structured(cfg), out / "config.yaml")
 
@@ -179,53 +168,25 @@ class Trainer:
                                  team_sizes=ws.team_sizes, progress=self.cfg.progress,
                                  turns=decides_in_turn(self.cfg.model))
         self.warm_start_report = dagger.run(self.actor, self.opt_actor)
-        with warnings.catch_warnings():  # SoftUpdate copied the targets at construction: copy them again
-            warnings.filterwarnings("ignore", "Updated already initialized")
-            self.updater.init_()
+        self.learner.after_warm_start()
 
     def extend(self, batch) -> None:
         self.counters["frames"] += batch.numel()
-        self.replay.extend(mark_segments(batch))
+        self.learner.extend(batch)
 
     def ready_to_update(self) -> bool:
-        t = self.cfg.trainer
-        return len(self.replay) >= max(t.warmup_transitions, t.batch_size)
+        return self.learner.ready()
 
     def update_many(self, collector) -> None:
-        for _ in range(self.cfg.trainer.updates_per_batch):
-            self.losses = self.update()
+        self.learner.updates = self.counters["updates"]
+        try:
+            self.losses = self.learner.update_round()
+        except TrainingError as err:
+            raise TrainingError(f"{err} (episode {self.counters['episodes']}); the last good checkpoint "
+                                f"is kept in {self.out / 'checkpoints'}") from None
+        self.counters["updates"] = self.learner.updates
         if isinstance(collector, MultiSyncCollector):
             collector.update_policy_weights_()
-
-    def update(self) -> dict:
-        """One MADDPG update on a sampled batch of slices, then a soft update of the targets."""
-        out = self.loss(self.replay.sample().to(self.device))
-        la, lv = out["loss_actor"], out["loss_value"]
-        for name, value in (("loss_actor", la), ("loss_value", lv)):
-            if not torch.isfinite(value):
-                raise TrainingError(
-                    f"{name} is {value.item()} at update {self.counters['updates'] + 1} "
-                    f"(episode {self.counters['episodes']}); stopped. The last good checkpoint "
-                    f"is kept in {self.out / 'checkpoints'}"
-                )
-        # Both backward passes before either step: the actor's graph holds the critic's weights.
-        # loss_actor reaches only the actor (critic params detached), loss_value only the critic.
-        self.opt_critic.zero_grad(set_to_none=True)
-        self.opt_actor.zero_grad(set_to_none=True)
-        lv.backward()
-        la.backward()
-        self._clip(self.loss.value_network_params)
-        self._clip(self.loss.actor_network_params)
-        self.opt_critic.step()
-        if self.counters["updates"] >= self.cfg.trainer.actor_warmup_updates:
-            self.opt_actor.step()
-        self.updater.step()
-        self.counters["updates"] += 1
-        return {k: float(v.detach()) for k, v in out.items()}
-
-    def _clip(self, params) -> None:
-        if self.cfg.algo.grad_clip is not None:
-            torch.nn.utils.clip_grad_norm_(list(params.values(True, True)), self.cfg.algo.grad_clip)
 
     def log_episode(self, step) -> None:
         """One train.csv row from the finished episode's last step."""
