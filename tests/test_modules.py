@@ -281,3 +281,45 @@ def test_unknown_critic_keys_are_named():
                head={"seed_shape": [2, 8, 8], "deconv_channels": [4]}, critic={"linear_travl": True})
     with pytest.raises(ValueError, match=r"unknown model.critic keys \['linear_travl'\]"):
         build_actor_critic(cfg, (24, 24), 2)
+
+
+def test_lstm_memory_advances_only_on_the_robots_own_decisions():
+    """A robot that is not acting keeps its recurrent state (a teammate's decision step is not its
+    event); the decision age is an input; the sequence form equals the steps with the same gates."""
+    from tensordict import TensorDict
+
+    from tbde.modules.memory import AgentLSTM
+
+    torch.manual_seed(0)
+    lstm = AgentLSTM(6, 5, n_agents=2)
+    T = 4
+    acting = torch.tensor([[True, False], [False, True], [True, True], [False, False]])
+
+    def step_td(t, h, c, age=1.0):
+        return TensorDict({
+            "agents": TensorDict({"embedding": torch.randn(2, 6, generator=torch.Generator().manual_seed(t)),
+                                  "acting": acting[t].reshape(2, 1),
+                                  "observation": TensorDict({"decision_age": torch.full((2, 1), age)}, [2]),
+                                  "recurrent_state_h": h, "recurrent_state_c": c}, [2]),
+            "is_init": torch.tensor([t == 0]),
+        }, [])
+
+    h = c = torch.zeros(2, 1, 5)
+    steps, states = [], []
+    for t in range(T):
+        td = step_td(t, h, c)
+        steps.append(td.clone())
+        out = lstm(td)
+        h1, c1 = out["next", "agents", "recurrent_state_h"], out["next", "agents", "recurrent_state_c"]
+        for i in range(2):
+            moved = not torch.equal(h1[i], h[i])
+            assert moved == bool(acting[t, i]), (t, i)
+        h, c = h1, c1
+        states.append(h1)
+    # the elapsed time since the robot's decision is an input: another age, another state
+    other = lstm(step_td(0, torch.zeros(2, 1, 5), torch.zeros(2, 1, 5), age=30.0))
+    assert not torch.equal(other["next", "agents", "recurrent_state_h"][0], states[0][0])
+    seq = torch.stack(steps, 0).unsqueeze(0)  # root (1, T), agents (1, T, 2)
+    with set_recurrent_mode(True):
+        out = lstm(seq)
+    torch.testing.assert_close(out["next", "agents", "recurrent_state_h"][0], torch.stack(states, 0))

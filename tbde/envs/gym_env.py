@@ -41,8 +41,9 @@ class MultiRobotExplorationEnv(gymnasium.Env):
     what robot i last heard of robot j (-1: never heard / no goal); ``teammate_age`` float32 (n, n)
     seconds since (capped at AGE_CAP_S = 1e4 for never); ``action_mask`` bool (n, H*W) True on
     an acting robot's frontier target cells, and for a non-acting robot a single True at its own
-    cell (a placeholder); ``acting`` bool (n,); the server's ``global_map`` uint8 (H, W),
-    ``cells`` int64 (n, 2) and ``goals`` int64 (n, 2). With ``distances=True`` also the planner's
+    cell (a placeholder); ``acting`` bool (n,); ``decision_age`` float32 (n,) seconds since each
+    robot chose its goal; the server's ``global_map`` uint8 (H, W), ``cells`` int64 (n, 2) and
+    ``goals`` int64 (n, 2). With ``distances=True`` also the planner's
     path lengths in cells: ``target_distance`` float32 (n, H*W) from each acting robot to each of
     its targets (0 elsewhere), and ``goal_distance`` float32 (n, 1) still to travel to each goal.
 
@@ -101,6 +102,7 @@ class MultiRobotExplorationEnv(gymnasium.Env):
             "teammate_cell": spaces.Box(-1, np.broadcast_to(hi, (n, n, 2)).copy(), (n, n, 2), dtype=np.int64),
             "teammate_goal": spaces.Box(-1, np.broadcast_to(hi, (n, n, 2)).copy(), (n, n, 2), dtype=np.int64),
             "teammate_age": spaces.Box(0.0, AGE_CAP_S, (n, n), dtype=np.float32),
+            "decision_age": spaces.Box(0.0, AGE_CAP_S, (n,), dtype=np.float32),
             # bool Boxes, not MultiBinary: torchrl 0.15's GymEnv cannot convert a 2-D MultiBinary
             # (it calls Binary(space.n) with the shape tuple), and a bool Box matches the data's dtype.
             "action_mask": spaces.Box(0, 1, (n, h * w), dtype=np.bool_),
@@ -124,6 +126,7 @@ class MultiRobotExplorationEnv(gymnasium.Env):
     def _obs(self) -> dict[str, np.ndarray]:
         obs = self.core.observe(self.distances)
         obs["acting"] = obs["acting"][:, 0]
+        obs["decision_age"] = obs["decision_age"][:, 0]
         return obs
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):

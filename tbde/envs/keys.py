@@ -14,7 +14,7 @@ STATE = "state"
 
 # ---------------------------------------------------------------- what one robot knows
 #: Per-robot observation entries, under ("agents", "observation").
-AGENT_OBS = ("local_map", "cell", "teammate_cell", "teammate_goal", "teammate_age")
+AGENT_OBS = ("local_map", "cell", "teammate_cell", "teammate_goal", "teammate_age", "decision_age")
 #: With ``distances=True``: the planner's path length from the robot to each of its targets.
 AGENT_OBS_DISTANCES = ("target_distance",)
 #: With ``candidates=k``: each robot's k nearest frontier targets as tokens (`tbde.world.candidates`).
@@ -24,6 +24,8 @@ CELL = (AGENTS, OBSERVATION, "cell")
 TEAMMATE_CELL = (AGENTS, OBSERVATION, "teammate_cell")
 TEAMMATE_GOAL = (AGENTS, OBSERVATION, "teammate_goal")
 TEAMMATE_AGE = (AGENTS, OBSERVATION, "teammate_age")
+#: Seconds since the robot last chose a goal (its own clock): the LSTM's elapsed-time input.
+DECISION_AGE = (AGENTS, OBSERVATION, "decision_age")
 TARGET_DISTANCE = (AGENTS, OBSERVATION, "target_distance")
 CANDIDATE_FEATURES = (AGENTS, OBSERVATION, "candidate_features")
 CANDIDATE_CELLS = (AGENTS, OBSERVATION, "candidate_cells")

@@ -86,6 +86,7 @@ def observe(world: ExplorationWorld, distances: bool = False, candidates: int = 
     return {**extra,
         "local_map": local, "cell": cells.astype(np.int64), "teammate_cell": mate_cell,
         "teammate_goal": mate_goal, "teammate_age": mate_age, "action_mask": mask, "acting": acting,
+        "decision_age": np.minimum(world.decision_age_s(), AGE_CAP_S).astype(np.float32).reshape(n, 1),
         "global_map": np.array(world.global_map, dtype=np.uint8), "cells": cells.astype(np.int64),
         "goals": world.goals().astype(np.int64),
     }

@@ -15,6 +15,8 @@ Keys (compact: maps uint8, masks bool; ~0.25 MB per observation at 222 x 222 wit
   no goal.
 - ("agents", "observation", "teammate_age"): float32 (n, n), Bounded 0..1e4. Seconds since i heard
   j; AGE_CAP_S = 1e4 where never (the world says inf; specs stay finite).
+- ("agents", "observation", "decision_age"): float32 (n, 1), Bounded 0..1e4. Seconds since the
+  robot last chose a goal (since the start before its first): its own clock.
 - ("agents", "action_mask"): bool (n, H*W). Acting robot: True exactly on its frontier target
   cells (``world.targets(i).cells``). Non-acting robot: a single True at its own cell, a
   placeholder so that a masked distribution never sees an all-False row.
@@ -134,6 +136,8 @@ class ExplorationEnv(EnvBase):
                                 "teammate_cell": cells((n, n, 2), -1),
                                 "teammate_goal": cells((n, n, 2), -1),
                                 "teammate_age": Bounded(0.0, AGE_CAP_S, shape=(n, n), dtype=torch.float32,
+                                                        device=dev),
+                                "decision_age": Bounded(0.0, AGE_CAP_S, shape=(n, 1), dtype=torch.float32,
                                                         device=dev),
                             },
                             shape=(n,), device=dev,

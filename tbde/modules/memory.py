@@ -10,20 +10,21 @@ from torchrl.data import Composite, Unbounded
 from torchrl.envs import TensorDictPrimer
 from torchrl.modules import LSTMModule
 
-from tbde.envs.keys import AGENTS, EMBEDDING, IS_INIT, MEMORY, RECURRENT_C, RECURRENT_H
-
-
-def _select(td: TensorDictBase, dim: int, i: int) -> TensorDictBase:
-    return td[(slice(None),) * dim + (i,)]
+from tbde.envs.keys import ACTING, AGENTS, DECISION_AGE, EMBEDDING, IS_INIT, MEMORY, RECURRENT_C, RECURRENT_H
 
 
 class AgentLSTM(TensorDictModuleBase):
-    """torchrl ``LSTMModule`` over the agent group, one recurrent state per agent.
+    """Per-robot LSTM memory over the agent group that advances only on the robot's own decisions.
 
-    Reads ("agents", in_key), ("agents", "recurrent_state_h"/"_c") (n, 1, hidden) per step and
-    the root "is_init" (expanded to the agents); writes ("agents", out_key) and
-    ("next", "agents", "recurrent_state_h"/"_c"). In recurrent mode the agents' time dim (the
-    root's last batch dim) is moved last for the ``LSTMModule`` and back afterwards.
+    Reads ("agents", in_key), ("agents", "observation", "decision_age") (the robot's own clock:
+    seconds since it last chose a goal, an input beside the embedding), ("agents", "acting"),
+    ("agents", "recurrent_state_h"/"_c") (n, 1, hidden) per step and the root "is_init"; writes
+    ("agents", out_key) and ("next", "agents", "recurrent_state_h"/"_c"). A robot that is not
+    acting keeps its state: its memory never sees a step it did not decide (a teammate's event).
+    The cells are torchrl ``LSTMModule``s (their ``nn.LSTM`` stepped here one decision at a time,
+    since the gate differs per robot and step); their primer gives the env's zero states. In
+    recurrent mode (``set_recurrent_mode(True)``, batches (B, T)) the steps run in order from the
+    stored state of the first step; as in ``LSTMModule``, an "is_init" step starts from zeros.
     """
 
     _owns_tensordict_primers = True  # get_primers_from_module: use ours, not the inner module's
@@ -36,7 +37,7 @@ class AgentLSTM(TensorDictModuleBase):
 
         def make():
             return LSTMModule(
-                input_size=input_size,
+                input_size=input_size + 1,  # + the decision age
                 hidden_size=hidden_size,
                 in_keys=["x", "recurrent_state_h", "recurrent_state_c"],
                 out_keys=["y", ("next", "recurrent_state_h"), ("next", "recurrent_state_c")],
@@ -44,8 +45,9 @@ class AgentLSTM(TensorDictModuleBase):
 
         self.lstms = nn.ModuleList([make() for _ in range(1 if shared else n_agents)])
         self.n_agents = n_agents
+        self.hidden_size = hidden_size
         self.in_key, self.out_key = in_key, out_key
-        self.in_keys = [in_key, RECURRENT_H, RECURRENT_C, IS_INIT]
+        self.in_keys = [in_key, DECISION_AGE, ACTING, RECURRENT_H, RECURRENT_C, IS_INIT]
         self.out_keys = [out_key, ("next", *RECURRENT_H), ("next", *RECURRENT_C)]
 
     @property
@@ -53,37 +55,57 @@ class AgentLSTM(TensorDictModuleBase):
         """The first (or shared) LSTMModule: its recurrent mode and primer specs stand for all."""
         return self.lstms[0]
 
+    def _cell(self, x: torch.Tensor, h: torch.Tensor, c: torch.Tensor):
+        """One step of every robot's LSTM: x (..., n, F), h / c (..., n, 1, H) -> y, h', c'."""
+        lead, n = x.shape[:-2], x.shape[-2]
+        outs = []
+        groups = [slice(None)] if len(self.lstms) == 1 else [slice(i, i + 1) for i in range(n)]
+        for m, g in zip(self.lstms, groups, strict=True):
+            xi, hi, ci = x[..., g, :], h[..., g, :, :], c[..., g, :, :]
+            k = xi.shape[-2]
+            y, (h1, c1) = m.lstm(xi.reshape(-1, 1, xi.shape[-1]),
+                                 (hi.reshape(-1, 1, self.hidden_size).transpose(0, 1).contiguous(),
+                                  ci.reshape(-1, 1, self.hidden_size).transpose(0, 1).contiguous()))
+            shape = (*lead, k, 1, self.hidden_size)
+            outs.append((y.reshape(*lead, k, self.hidden_size), h1.transpose(0, 1).reshape(shape),
+                         c1.transpose(0, 1).reshape(shape)))
+        return tuple(torch.cat([o[j] for o in outs], dim=-3 if j else -2) for j in range(3))
+
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         agents = tensordict.get(AGENTS)
+        bs = agents.batch_size  # (..., n) step mode; (..., T, n) recurrent mode
         x = agents.get(self.in_key[-1])
-        bs = agents.batch_size
+        age = agents.get(DECISION_AGE[1:], None)  # absent (hand-made inputs): 0
+        age = torch.zeros(*x.shape[:-1], 1, device=x.device) if age is None else age
+        x = torch.cat([x, torch.log1p(age.to(x.dtype))], -1)
+        acting = agents.get(ACTING[-1], None)  # absent: every robot decides
+        acting = torch.ones(*bs, 1, dtype=torch.bool, device=x.device) if acting is None else acting.bool()
         is_init = tensordict.get(IS_INIT, None)
         if is_init is None:
             is_init = torch.zeros(*tensordict.batch_size, 1, dtype=torch.bool, device=x.device)
-        is_init = is_init.unsqueeze(-2).expand(*bs, 1)
-        sub = {"x": x, "is_init": is_init}
-        h, c = agents.get(RECURRENT_H[-1], None), agents.get(RECURRENT_C[-1], None)
-        if h is not None:
-            sub["recurrent_state_h"], sub["recurrent_state_c"] = h, c
+        zeros = torch.zeros(*bs, 1, self.hidden_size, device=x.device, dtype=x.dtype)
+        h_in, c_in = agents.get(RECURRENT_H[-1], zeros), agents.get(RECURRENT_C[-1], zeros)
         recurrent = self.lstm.recurrent_mode
-        if recurrent:
-            if len(bs) < 2:
-                raise ValueError("recurrent mode needs a time dim before the agent dim")
-            sub = {k: v.transpose(len(bs) - 1, len(bs) - 2) for k, v in sub.items()}
-            sbs = (*bs[:-2], bs[-1], bs[-2])
-        else:
-            sbs = bs
-        sub = TensorDict(sub, batch_size=sbs, device=None)
-        if len(self.lstms) == 1:
-            out = self.lstm(sub)
-        else:  # agent i's LSTM on agent i's slice; the agent dim is sbs[-2] in recurrent mode
-            d = len(sbs) - (2 if recurrent else 1)
-            out = torch.stack([m(_select(sub, d, i))
-                               for i, m in enumerate(self.lstms)], dim=d)
-        y = out.get("y")
-        h1, c1 = out.get(("next", "recurrent_state_h")), out.get(("next", "recurrent_state_c"))
-        if recurrent:
-            y, h1, c1 = (v.transpose(len(bs) - 1, len(bs) - 2) for v in (y, h1, c1))
+        if recurrent and len(bs) < 2:
+            raise ValueError("recurrent mode needs a time dim before the agent dim")
+        if not recurrent:  # one step: a time dim of 1
+            x, acting, is_init, h_in, c_in = (v.unsqueeze(len(bs) - 1)
+                                              for v in (x, acting, is_init, h_in, c_in))
+        t_dim = x.dim() - 3  # x (..., T, n, F)
+        ys, hs, cs = [], [], []
+        h, c = h_in.select(t_dim, 0), c_in.select(t_dim, 0)
+        for t in range(x.shape[t_dim]):
+            restart = is_init.select(t_dim, t).reshape(*h.shape[:-3], 1, 1, 1)  # as LSTMModule: zeros
+            h, c = torch.where(restart, 0.0, h), torch.where(restart, 0.0, c)
+            y, h1, c1 = self._cell(x.select(t_dim, t), h, c)
+            gate = acting.select(t_dim, t).unsqueeze(-1)  # (..., n, 1, 1): only a deciding robot moves on
+            h, c = torch.where(gate, h1, h), torch.where(gate, c1, c)
+            ys.append(y)
+            hs.append(h)
+            cs.append(c)
+        y, h1, c1 = (torch.stack(v, t_dim) for v in (ys, hs, cs))
+        if not recurrent:
+            y, h1, c1 = (v.squeeze(t_dim) for v in (y, h1, c1))
         agents.set(self.out_key[-1], y)
         if "next" not in tensordict.keys():
             tensordict.set("next", TensorDict({}, batch_size=tensordict.batch_size))

@@ -107,6 +107,10 @@ class WorldQueries:
         age = np.where(tick >= 0, (self._tick - tick) * self.config.dt_s, np.inf)
         return {"cell": rc(cell), "goal": rc(goal), "age_s": age}
 
+    def decision_age_s(self) -> np.ndarray:
+        """(n,) seconds since each robot last chose a goal (since the start before its first)."""
+        return (self._tick - self._decided_tick) * self.config.dt_s
+
     def trajectory(self, robot: int) -> np.ndarray:
         """(ticks + 1, 2) cells the robot stood on at every tick so far."""
         t = self._trail[robot, : self._tick + 1]

@@ -116,6 +116,7 @@ class ExplorationWorld(WorldQueries):
         self._path_idx = np.zeros(n, dtype=np.int64)
         self._seg_prog = np.zeros(n, dtype=np.float64)
         self._goal = np.full(n, -1, dtype=np.int64)
+        self._decided_tick = np.zeros(n, dtype=np.int64)  # when each robot last chose a goal (0: start)
         self._goal_cluster: list[np.ndarray | None] = [None] * n
         self._status = np.full(n, dyn.IDLE, dtype=np.int64)
         self._reason = np.full(n, dyn.START, dtype=np.int64)
@@ -237,6 +238,7 @@ class ExplorationWorld(WorldQueries):
             self._goal_cluster[robot] = targets.cluster_cells(int(hit[0])) if hit.size else None
         self._set_path(robot, targets.paths.path_to(cell))
         self._goal[robot] = cell
+        self._decided_tick[robot] = self._tick
         self._status[robot] = dyn.MOVING
         self._reason[robot] = dyn.NO_REASON
         self._decisions += 1
