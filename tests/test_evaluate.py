@@ -265,3 +265,19 @@ def test_a_sweep_extended_with_a_method_reports_its_ratios(tmp_path):
         assert done.returncode == 0, done.stderr
     with open(out / "ratios.csv") as f:
         assert {"nearest_frontier", "random_frontier"} <= {r["method"] for r in csv.DictReader(f)}
+
+
+def test_several_checkpoints_are_labelled_methods_of_one_sweep(compose_cfg):
+    from tbde.cli.evaluate import build_sweep
+    from tbde.methods import PolicyMethod, make_method
+    from tbde.methods.tbde_net import SHIPPED_CHECKPOINT
+    from tbde.world.config import ConfigError
+
+    cfg = compose_cfg("eval", f"checkpoints=[bc:{SHIPPED_CHECKPOINT},ppo:{SHIPPED_CHECKPOINT}]",
+                      "methods=[nearest_frontier]")
+    sweep = build_sweep(cfg)
+    assert sweep.methods == ("nearest_frontier", "tbde_net:bc", "tbde_net:ppo")
+    assert sweep.method_params["tbde_net:ppo"] == {"checkpoint": str(SHIPPED_CHECKPOINT)}
+    assert isinstance(make_method("tbde_net:ppo", checkpoint=str(SHIPPED_CHECKPOINT)), PolicyMethod)
+    with pytest.raises(ConfigError, match="checkpoints must be items <label>:<checkpoint path>"):
+        compose_cfg("eval", "checkpoints=[no_path]")

@@ -327,9 +327,9 @@ def test_gymnasium_make_reset_step():
     obs, info = env.reset(seed=0)
     n, hw = 2, SIZE * SIZE
     shapes = {"local_map": (n, SIZE, SIZE), "cell": (n, 2), "teammate_cell": (n, n, 2),
-              "teammate_goal": (n, n, 2), "teammate_age": (n, n), "decision_age": (n,), "action_mask": (n, hw),
-              "acting": (n,),
-              "global_map": (SIZE, SIZE), "cells": (n, 2), "goals": (n, 2)}
+              "teammate_goal": (n, n, 2), "teammate_age": (n, n), "decision_age": (n,),
+              "action_mask": (n, hw), "acting": (n,), "global_map": (SIZE, SIZE), "cells": (n, 2),
+              "goals": (n, 2)}
     assert {k: v.shape for k, v in obs.items()} == shapes
     assert obs["local_map"].dtype == np.uint8 and obs["action_mask"].dtype == np.bool_
     assert env.observation_space.contains(obs)

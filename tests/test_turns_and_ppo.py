@@ -82,7 +82,8 @@ def test_ppo_gae_and_ratios_reach_only_the_acting_robot(small_map):
     acting = batch.get(keys.ACTING).squeeze(-1)
     log_prob = batch.get(keys.ACTION_LOG_PROB)
     assert torch.all(log_prob[~acting] == 0) and torch.all(log_prob[acting] < 0)  # placeholder: prob 1
-    assert torch.isfinite(batch.get(keys.ADVANTAGE)).all() and torch.isfinite(batch.get(keys.VALUE_TARGET)).all()
+    assert torch.isfinite(batch.get(keys.ADVANTAGE)).all()
+    assert torch.isfinite(batch.get(keys.VALUE_TARGET)).all()
     assert batch.get(("next", *keys.AGENT_DONE)).shape == batch.get(("next", *keys.REWARD)).shape
     out = loss(batch.reshape(-1))
     assert float(out["mean_ratio"]) == pytest.approx(1.0, abs=1e-5)  # the same policy as the behaviour one
@@ -125,8 +126,8 @@ def test_ppo_trains_end_to_end_and_init_starts_from_a_checkpoint(tmp_path, tiny_
     first, second = tmp_path / "ppo", tmp_path / "maddpg"
     first.mkdir()
     second.mkdir()
-    cfg = tiny_cfg(first, "model=tbde_candidates", "algo=ppo", "algo.minibatch_size=8", "env.reward.kind=time",
-                   "trainer.episodes=3", "eval.every_episodes=0")
+    cfg = tiny_cfg(first, "model=tbde_candidates", "algo=ppo", "algo.minibatch_size=8",
+                   "env.reward.kind=time", "trainer.episodes=3", "eval.every_episodes=0")
     trainer = Trainer(cfg, first)
     actor0 = {k: v.clone() for k, v in trainer.actor.state_dict().items()}
     summary = trainer.run()

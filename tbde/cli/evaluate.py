@@ -35,6 +35,9 @@ def build_sweep(cfg: EvalConfig) -> Sweep:
             methods.append(name)
     if cfg.checkpoint:
         params.setdefault("tbde_net", {})["checkpoint"] = cfg.checkpoint
+    for label, path in cfg.labelled_checkpoints().items():  # tbde_net:<label>, one per checkpoint
+        methods.append(f"tbde_net:{label}")
+        params[f"tbde_net:{label}"] = {"checkpoint": path}
     return Sweep(
         methods=tuple(methods),
         team_sizes=tuple(cfg.team_sizes),

@@ -35,6 +35,8 @@ class EvalConfig:
     method: Any = None
     baselines: list[str] = field(default_factory=lambda: ["nearest_frontier"])
     checkpoint: str | None = None  # shortcut for method tbde_net's checkpoint
+    # several learned policies side by side: each "<label>:<checkpoint>" adds method tbde_net:<label>
+    checkpoints: list[str] = field(default_factory=list)
     workers: int = 2  # processes
     out: str | None = None  # None: Hydra's run folder; an existing folder resumes its sweep
     progress: bool = True
@@ -45,6 +47,14 @@ class EvalConfig:
         need(self.runs >= 1, "runs", ">= 1", self.runs)
         need(self.map_size >= 16, "map_size", ">= 16", self.map_size)
         need(self.workers >= 1, "workers", ">= 1", self.workers)
+        for item in self.checkpoints:
+            label, _, path = str(item).partition(":")
+            need(bool(label) and label.replace("_", "").isalnum() and bool(path), "checkpoints",
+                 "items <label>:<checkpoint path>, labels of letters, digits and _", item)
+
+    def labelled_checkpoints(self) -> dict[str, str]:
+        """{label: path} of ``checkpoints``."""
+        return dict(str(item).split(":", 1) for item in self.checkpoints)
 
 
 @dataclass

@@ -143,7 +143,7 @@ def table_markdown(rows: list[dict], baselines=(BASELINE,)) -> str:
                 ok = [r for r in eps if int(r["completed"])]
                 t = mean_ci([_num(r, "time_s") for r in ok])
                 d = mean_ci([_num(r, "distance_m") for r in ok])
-                paper = PAPER_TABLE2.get((n, method))
+                paper = PAPER_TABLE2.get((n, method.split(":", 1)[0]))  # tbde_net:<label> too
                 here = [r for r in rows if r["comm_range_m"] == comm and int(r["team_size"]) == n]
                 ratios = [
                     _fmt(*mean_ci(paired_ratios(here, method, key, b))[:2], digits=3)

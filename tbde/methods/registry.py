@@ -22,7 +22,9 @@ METHODS: dict[str, type[Method]] = {**CLASSICAL_METHODS, **LEARNED_METHODS}
 
 
 def method_class(name: str) -> type[Method]:
-    cls = METHODS.get(name)
+    """The class of a method name; ``"<name>:<label>"`` is a labelled variant of ``<name>`` (e.g.
+    ``tbde_net:ppo``, one of several checkpoints in a sweep)."""
+    cls = METHODS.get(name.split(":", 1)[0])
     if cls is None:
         raise ValueError(f"unknown method {name!r}; known methods: {', '.join(sorted(METHODS))}")
     return cls
