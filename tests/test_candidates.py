@@ -106,6 +106,10 @@ def test_behaviour_cloning_reaches_the_teachers_choices(small_map, small_world):
     report = dagger(10, 30, seed=0).run(actor, opt)
     after = dagger(2, 0, seed=7).run(actor, opt)
     assert report.samples > 0 and after.agreement >= 0.95 and after.agreement > before.agreement + 0.1
+    # the run's time budget ends the cloning between episodes
+    calls = []
+    cut = dagger(10, 1, seed=1).run(actor, opt, out_of_time=lambda: calls.append(1) or len(calls) > 3)
+    assert cut.episodes == 3
 
 
 @pytest.mark.parametrize("override, field", [

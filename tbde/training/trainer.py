@@ -167,7 +167,7 @@ class Trainer:
                                  ws.capacity, seed=self.cfg.seed, mask_key=action_mask_key(self.cfg.model),
                                  team_sizes=ws.team_sizes, progress=self.cfg.progress,
                                  turns=decides_in_turn(self.cfg.model))
-        self.warm_start_report = dagger.run(self.actor, self.opt_actor)
+        self.warm_start_report = dagger.run(self.actor, self.opt_actor, out_of_time=self.clock.spent)
         self.learner.after_warm_start()
 
     def extend(self, batch) -> None:

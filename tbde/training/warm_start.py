@@ -115,7 +115,8 @@ class DAggerWarmStart:
         idx = [self.rng.randrange(len(bucket)) for _ in range(min(self.batch_size, len(bucket)))]
         return torch.stack([bucket[i][0] for i in idx]), torch.stack([bucket[i][1] for i in idx])
 
-    def run(self, actor, optimizer) -> WarmStartReport:
+    def run(self, actor, optimizer, out_of_time=None) -> WarmStartReport:
+        """``out_of_time()`` (e.g. the run's ``trainer.max_minutes``) ends the cloning after an episode."""
         self.seen: dict[int, int] = {}
         self.keys = [k for k in actor.in_keys if k != "is_init"] + [ACTING]  # only what the actor reads
         recent, loss = [], float("nan")
@@ -124,7 +125,11 @@ class DAggerWarmStart:
             from tqdm import tqdm
 
             bar = tqdm(total=self.episodes, unit="ep", desc="warm start (DAgger)", dynamic_ncols=True)
+        done = 0
         for k in range(self.episodes):
+            if out_of_time is not None and out_of_time():
+                break
+            done += 1
             beta = max(0.0, 1.0 - k / self.beta_episodes)
             actor.eval()
             with torch.no_grad(), set_interaction_type(InteractionType.DETERMINISTIC):
@@ -144,4 +149,4 @@ class DAggerWarmStart:
         if bar is not None:
             bar.close()
         samples = sum(len(b) for b in self.data.values())
-        return WarmStartReport(self.episodes, samples, float(np.mean(recent)) if recent else 0.0, loss)
+        return WarmStartReport(done, samples, float(np.mean(recent)) if recent else 0.0, loss)
