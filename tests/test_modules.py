@@ -323,3 +323,18 @@ def test_lstm_memory_advances_only_on_the_robots_own_decisions():
     with set_recurrent_mode(True):
         out = lstm(seq)
     torch.testing.assert_close(out["next", "agents", "recurrent_state_h"][0], torch.stack(states, 0))
+    # a sequence starts from its stored state even at "is_init" (the loss's next-step stream does);
+    # a single step at "is_init" starts from zeros (an env reset)
+    stored = torch.randn(2, 1, 5)
+    first = step_td(2, stored, stored.clone())  # both robots act
+    first["is_init"] = torch.tensor([True])
+    with set_recurrent_mode(True):
+        seq_out = lstm(torch.stack([first.clone()], 0).unsqueeze(0))
+    seq_out = seq_out["next", "agents", "recurrent_state_h"][0, 0]
+    resumed = first.clone()
+    resumed["is_init"] = torch.tensor([False])
+    torch.testing.assert_close(seq_out, lstm(resumed)["next", "agents", "recurrent_state_h"])
+    fresh = step_td(2, torch.zeros(2, 1, 5), torch.zeros(2, 1, 5))
+    fresh["is_init"] = torch.tensor([False])
+    torch.testing.assert_close(lstm(first.clone())["next", "agents", "recurrent_state_h"],
+                               lstm(fresh)["next", "agents", "recurrent_state_h"])

@@ -88,8 +88,15 @@ def observe(world: ExplorationWorld, distances: bool = False, candidates: int = 
         "teammate_goal": mate_goal, "teammate_age": mate_age, "action_mask": mask, "acting": acting,
         "decision_age": np.minimum(world.decision_age_s(), AGE_CAP_S).astype(np.float32).reshape(n, 1),
         "global_map": np.array(world.global_map, dtype=np.uint8), "cells": cells.astype(np.int64),
-        "goals": world.goals().astype(np.int64),
+        "goals": _with_claims(world.goals().astype(np.int64), fresh, w),
     }
+
+
+def _with_claims(goals: np.ndarray, fresh: dict[int, int] | None, w: int) -> np.ndarray:
+    """The server's goals with this round's claims: the centralised critics see them at once."""
+    for j, cell in (fresh or {}).items():
+        goals[j] = divmod(int(cell), w)
+    return goals
 
 
 def observation_tensordict(arrays: dict[str, np.ndarray], device=None):

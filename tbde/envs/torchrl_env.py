@@ -235,6 +235,8 @@ class ExplorationEnv(EnvBase):
         if not self.turns:
             result, _ = self.core.step(action)
         else:
+            if not self._queue:
+                raise RuntimeError("the episode is over; call reset()")
             goals, _ = self.core.goals(action, robots=self._queue[:1])
             self._round.update(goals)
             self._queue.pop(0)

@@ -47,10 +47,13 @@ class EvalConfig:
         need(self.runs >= 1, "runs", ">= 1", self.runs)
         need(self.map_size >= 16, "map_size", ">= 16", self.map_size)
         need(self.workers >= 1, "workers", ">= 1", self.workers)
+        labels = []
         for item in self.checkpoints:
             label, _, path = str(item).partition(":")
             need(bool(label) and label.replace("_", "").isalnum() and bool(path), "checkpoints",
                  "items <label>:<checkpoint path>, labels of letters, digits and _", item)
+            need(label not in labels, "checkpoints", "items with distinct labels", item)
+            labels.append(label)
 
     def labelled_checkpoints(self) -> dict[str, str]:
         """{label: path} of ``checkpoints``."""

@@ -48,7 +48,8 @@ def load_checkpoint(path: str | os.PathLike, map_location="cpu") -> dict:
 
 
 def check_compatible(
-    ckpt: dict, model_cfg: dict, n_agents: int, map_shape: tuple[int, int], source: str = "checkpoint"
+    ckpt: dict, model_cfg: dict, n_agents: int, map_shape: tuple[int, int], source: str = "checkpoint",
+    ignore: tuple[str, ...] = (),
 ) -> None:
     """Raise CheckpointError listing every field where ``ckpt`` differs from the requested model."""
     problems = []
@@ -67,7 +68,7 @@ def check_compatible(
         problems.append(
             f"map shape: {source} was built for {tuple(ckpt['map_shape'])}, the maps are {tuple(map_shape)}"
         )
-    for key in sorted(set(saved) | set(model_cfg)):
+    for key in sorted((set(saved) | set(model_cfg)) - set(ignore)):
         if saved.get(key) != model_cfg.get(key):
             problems.append(
                 f"model.{key}: {source} has {saved.get(key)!r}, the run asks for {model_cfg.get(key)!r}"

@@ -76,7 +76,10 @@ def env_candidates(cfg: ModelConfig | Mapping) -> int:
 
 
 def decides_in_turn(cfg: ModelConfig | Mapping) -> bool:
-    """Whether the model's robots decide one after another (``model.turns``; old checkpoints: yes)."""
+    """Whether the model's robots decide one after another (``model.turns``). A checkpoint saved
+    before the field: the candidate model did (always in turn), the pixel head did not."""
+    if isinstance(cfg, Mapping) and "turns" not in cfg:
+        return cfg.get("action_head") == "candidates"
     return bool(model_config(cfg).turns)
 
 

@@ -23,8 +23,9 @@ class AgentLSTM(TensorDictModuleBase):
     acting keeps its state: its memory never sees a step it did not decide (a teammate's event).
     The cells are torchrl ``LSTMModule``s (their ``nn.LSTM`` stepped here one decision at a time,
     since the gate differs per robot and step); their primer gives the env's zero states. In
-    recurrent mode (``set_recurrent_mode(True)``, batches (B, T)) the steps run in order from the
-    stored state of the first step; as in ``LSTMModule``, an "is_init" step starts from zeros.
+    recurrent mode (``set_recurrent_mode(True)``, batches (B, T)) the steps run in order. As in
+    ``LSTMModule``, a single step at "is_init" starts from zeros, and a sequence starts (and
+    restarts at an "is_init" step) from the stored state of that step.
     """
 
     _owns_tensordict_primers = True  # get_primers_from_module: use ours, not the inner module's
@@ -95,8 +96,11 @@ class AgentLSTM(TensorDictModuleBase):
         ys, hs, cs = [], [], []
         h, c = h_in.select(t_dim, 0), c_in.select(t_dim, 0)
         for t in range(x.shape[t_dim]):
-            restart = is_init.select(t_dim, t).reshape(*h.shape[:-3], 1, 1, 1)  # as LSTMModule: zeros
-            h, c = torch.where(restart, 0.0, h), torch.where(restart, 0.0, c)
+            # as LSTMModule: a step at "is_init" starts from zeros; a sequence from the stored state
+            restart = is_init.select(t_dim, t).reshape(*h.shape[:-3], 1, 1, 1)
+            h0 = h_in.select(t_dim, t) if recurrent else torch.zeros_like(h)
+            c0 = c_in.select(t_dim, t) if recurrent else torch.zeros_like(c)
+            h, c = torch.where(restart, h0, h), torch.where(restart, c0, c)
             y, h1, c1 = self._cell(x.select(t_dim, t), h, c)
             gate = acting.select(t_dim, t).unsqueeze(-1)  # (..., n, 1, 1): only a deciding robot moves on
             h, c = torch.where(gate, h1, h), torch.where(gate, c1, c)

@@ -51,7 +51,8 @@ class MADDPGConfig(AlgoConfig):
 
     name: str = "maddpg"
     value_estimator: str = "td0"  # td0: TorchRL TD0Estimator | td_lambda: TDLambdaEstimator over the slice
-    discount: str = "step"  # step: gamma per decision | time: gamma ** elapsed seconds (semi-MDP)
+    # step: gamma per env step (with model.turns, per robot's turn) | time: gamma ** elapsed seconds
+    discount: str = "step"
     tau: float = 0.01  # SoftUpdate: target <- (1 - tau) target + tau online, after every update
     gumbel_tau: float = 1.0  # straight-through Gumbel-softmax temperature
     logit_reg: float = 1.0e-3
@@ -72,7 +73,11 @@ class MADDPGConfig(AlgoConfig):
 class PPOConfig(AlgoConfig):
     """PPO (TorchRL's ``ClipPPOLoss``) with GAE advantages from a centralised value critic that may
     see privileged state (the server's map, every robot, the true coverage); actors never do.
-    Each collected batch is used for ``epochs`` passes of ``minibatch_size`` transitions."""
+    Each collected batch (``collector.frames_per_batch``) is used for ``epochs`` passes of
+    ``minibatch_size`` transitions, then dropped: the trainer's replay settings (buffer_size,
+    batch_size, slice_len, warmup_transitions, updates_per_batch) are MADDPG's and unused here;
+    ``trainer.actor_warmup_updates`` counts minibatch updates. gamma is per env step; with
+    decisions in turn a step is one robot's turn (the turns before the world runs have reward 0)."""
 
     name: str = "ppo"
     lr_actor: float = 1.0e-4

@@ -16,13 +16,11 @@ import torch
 
 from tbde.modules.checkpoint import CheckpointError, check_compatible, load_checkpoint
 
-#: The value estimator's constants (gamma, lambda) come from the config, so a resumed run may change them.
-ESTIMATOR_PREFIX = "_value_estimator."
-
 
 def learned_state(loss) -> dict:
-    """The loss module's weights (online and target), without the value estimator's constants."""
-    return {k: v for k, v in loss.state_dict().items() if not k.startswith(ESTIMATOR_PREFIX)}
+    """The loss module's weights (online and target): its ``*_params``, not the constants that
+    come from the config (the value estimator's, PPO's clip and coefficients)."""
+    return {k: v for k, v in loss.state_dict().items() if k.split(".", 1)[0].endswith("_params")}
 
 
 def payload(trainer) -> dict:
@@ -55,7 +53,7 @@ def restore(trainer, ckpt: dict, source: str) -> None:
     """Load ``ckpt`` into the trainer's parts; raises CheckpointError if the weights do not fit."""
     try:
         missing, unexpected = trainer.loss.load_state_dict(ckpt["loss"], strict=False)
-        missing = [k for k in missing if not k.startswith(ESTIMATOR_PREFIX)]
+        missing = [k for k in missing if k.split(".", 1)[0].endswith("_params")]
         if missing or unexpected:
             raise RuntimeError(f"missing keys {missing[:5]}, unexpected keys {unexpected[:5]}")
     except RuntimeError as err:
@@ -79,7 +77,7 @@ def init_actor(trainer, path: str) -> None:
     """Start a new run from the actor of the checkpoint at ``path`` (``init=``): its weights only."""
     ckpt = load_checkpoint(path)
     check_compatible(ckpt, dataclasses.asdict(trainer.cfg.model), trainer.n, trainer.map_shape,
-                     source=f"init checkpoint {path}")  # a candidate model: any team size and map
+                     source=f"init checkpoint {path}", ignore=("turns",))  # turns: not in the weights
     try:
         trainer.actor.load_state_dict(ckpt["actor"])
     except RuntimeError as err:

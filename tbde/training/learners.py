@@ -22,7 +22,7 @@ from torchrl.objectives import SoftUpdate
 
 from tbde.envs.keys import STATE_VALUE
 from tbde.modules.factory import action_mask_key, build_value
-from tbde.objectives import MADDPGLoss
+from tbde.objectives import MADDPGConfig, MADDPGLoss, PPOConfig
 from tbde.objectives.ppo import make_ppo_loss, prepare_batch
 from tbde.training.config import TrainConfig
 from tbde.training.replay import make_replay_buffer, mark_segments
@@ -143,6 +143,9 @@ class PPOLearner(_Learner):
 
 
 def make_learner(cfg: TrainConfig, actor, critic, map_shape, device) -> _Learner:
+    if not isinstance(cfg.algo, (MADDPGConfig, PPOConfig)):
+        raise ValueError(f"algo must be a MADDPGConfig or a PPOConfig (algo=maddpg | algo=ppo), got "
+                         f"{type(cfg.algo).__name__}")
     if cfg.algo.name == "ppo":
         return PPOLearner(cfg, actor, map_shape, device)
     return MADDPGLearner(cfg, actor, critic, map_shape, device)
