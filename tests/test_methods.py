@@ -352,7 +352,7 @@ def test_information_gain_in_the_open_and_behind_a_wall():
 def test_registry_and_make_method():
     assert set(CLASSICAL_METHODS) == {"nearest_frontier", "next_best_view", "planning_based",
                                       "coordinated_utility", "assignment", "random_frontier"}
-    assert set(METHODS) == set(CLASSICAL_METHODS) | {"tbde_net"}
+    assert set(METHODS) == set(CLASSICAL_METHODS) | {"tbde_net", "dme_drl"}
     for name, cls in CLASSICAL_METHODS.items():
         m = make_method(name)
         assert isinstance(m, cls) and m.name == name

@@ -118,12 +118,12 @@ class ExplorationCore:
 
     # --------------------------------------------------------- observations
     def observe(self, distances: bool = False, candidates: int = 0, fresh: dict[int, int] | None = None,
-                acting_robots=None) -> dict[str, np.ndarray]:
+                acting_robots=None, sectors: int = 0) -> dict[str, np.ndarray]:
         """Fresh numpy arrays of the current state (nothing aliases the world); see `observe`."""
         if candidates and self._builder is None:
             self._builder = CandidateBuilder()
         return observe(self._world(), distances, candidates, self._builder, fresh=fresh,
-                       acting_robots=acting_robots)
+                       acting_robots=acting_robots, sectors=sectors)
 
     def metrics(self) -> tuple[EpisodeMetrics | None, dict[str, float]]:
         """Running scalar metrics; the full EpisodeMetrics (and overlap) once the episode is over."""

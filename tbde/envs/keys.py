@@ -19,6 +19,8 @@ AGENT_OBS = ("local_map", "cell", "teammate_cell", "teammate_goal", "teammate_ag
 AGENT_OBS_DISTANCES = ("target_distance",)
 #: With ``candidates=k``: each robot's k nearest frontier targets as tokens (`tbde.world.candidates`).
 AGENT_OBS_CANDIDATES = ("candidate_features", "candidate_cells", "candidate_mask")
+#: With ``sectors=s``: each direction sector's nearest frontier target (DME-DRL; `tbde.world.sectors`).
+AGENT_OBS_SECTORS = ("sector_cells", "sector_mask")
 LOCAL_MAP = (AGENTS, OBSERVATION, "local_map")
 CELL = (AGENTS, OBSERVATION, "cell")
 TEAMMATE_CELL = (AGENTS, OBSERVATION, "teammate_cell")
@@ -30,6 +32,8 @@ TARGET_DISTANCE = (AGENTS, OBSERVATION, "target_distance")
 CANDIDATE_FEATURES = (AGENTS, OBSERVATION, "candidate_features")
 CANDIDATE_CELLS = (AGENTS, OBSERVATION, "candidate_cells")
 CANDIDATE_MASK = (AGENTS, OBSERVATION, "candidate_mask")
+SECTOR_CELLS = (AGENTS, OBSERVATION, "sector_cells")
+SECTOR_MASK = (AGENTS, OBSERVATION, "sector_mask")
 ACTION_MASK = (AGENTS, "action_mask")
 ACTING = (AGENTS, "acting")
 
@@ -65,6 +69,8 @@ LOGITS = (AGENTS, "logits")
 ACTION_LOG_PROB = (AGENTS, "action_log_prob")
 #: The candidate policy's action mask over the cells: True exactly on its candidates.
 CANDIDATE_ACTION_MASK = (AGENTS, "candidate_action_mask")
+#: The direction policy's action mask over the cells: True exactly on its sectors' targets.
+DIRECTION_ACTION_MASK = (AGENTS, "direction_action_mask")
 RECURRENT_H = (AGENTS, "recurrent_state_h")
 RECURRENT_C = (AGENTS, "recurrent_state_c")
 STATE_ACTION_VALUE = (AGENTS, "state_action_value")

@@ -15,6 +15,7 @@ from tbde.envs.keys import (
     AGENT_OBS,
     AGENT_OBS_CANDIDATES,
     AGENT_OBS_DISTANCES,
+    AGENT_OBS_SECTORS,
     AGENTS,
     OBSERVATION,
     STATE,
@@ -22,6 +23,7 @@ from tbde.envs.keys import (
     STATE_ENTRIES,
 )
 from tbde.world.candidates import N_FEATURES, CandidateBuilder
+from tbde.world.sectors import sector_targets
 from tbde.world.world import ExplorationWorld
 
 #: Seconds reported for a teammate never heard from (the world says inf; specs stay finite).
@@ -30,7 +32,7 @@ AGE_CAP_S = 1.0e4
 
 def observe(world: ExplorationWorld, distances: bool = False, candidates: int = 0,
             builder: CandidateBuilder | None = None, fresh: dict[int, int] | None = None,
-            token_robots=None, acting_robots=None) -> dict[str, np.ndarray]:
+            token_robots=None, acting_robots=None, sectors: int = 0) -> dict[str, np.ndarray]:
     """The env's observation arrays of `world` (key meanings: `tbde.envs.torchrl_env`); fresh copies.
 
     Shared by the envs and by learned methods that drive an `ExplorationWorld` directly.
@@ -45,6 +47,8 @@ def observe(world: ExplorationWorld, distances: bool = False, candidates: int = 
     ``token_robots``: the acting robots that get tokens (default all; a turn needs only its own).
     ``acting_robots``: the robots marked acting (default ``world.asking``; a turn: the one deciding).
     A teammate in contact that chose in ``fresh`` shows that goal in "teammate_goal" (it said so).
+    ``sectors=s`` adds each acting robot's nearest target per direction sector (DME-DRL;
+    `tbde.world.sectors`): "sector_cells" int64 (n, s) (-1: none) and "sector_mask" bool (n, s).
     """
     n, h, w = world.n, world.h, world.w
     cells = world.cells()
@@ -80,6 +84,14 @@ def observe(world: ExplorationWorld, distances: bool = False, candidates: int = 
             claimed = {j: g for j, g in (fresh or {}).items() if j != i}
             feats[i], cand[i], cmask[i] = builder.tokens(world.view(i), claimed, candidates)
         extra.update(candidate_features=feats, candidate_cells=cand, candidate_mask=cmask)
+    if sectors:
+        sec_cells = np.full((n, sectors), -1, dtype=np.int64)
+        sec_mask = np.zeros((n, sectors), dtype=bool)
+        for i in asking:
+            targets = world.targets(i)
+            sec_cells[i], sec_mask[i] = sector_targets(tuple(cells[i]), targets.cells, targets.distances, w,
+                                                       sectors)
+        extra.update(sector_cells=sec_cells, sector_mask=sec_mask)
     if distances:
         extra |= {"target_distance": dist,
                  "goal_distance": world.remaining_path().astype(np.float32).reshape(n, 1)}
@@ -112,6 +124,7 @@ def observation_tensordict(arrays: dict[str, np.ndarray], device=None):
     distances = "target_distance" in o
     agent_obs = AGENT_OBS + (AGENT_OBS_DISTANCES if distances else ())
     agent_obs += AGENT_OBS_CANDIDATES if "candidate_features" in o else ()
+    agent_obs += AGENT_OBS_SECTORS if "sector_cells" in o else ()
     state = STATE_ENTRIES + (STATE_DISTANCES if distances else ())
     return TensorDict(
         {

@@ -90,15 +90,17 @@ class ExplorationEnv(EnvBase):
     defaults). `seed`: seeds the Generator (None: fresh entropy). `distances`: also emit the
     planner's path lengths ("target_distance", "goal_distance"). `candidates=k`: also each acting
     robot's k nearest frontier targets as tokens ("candidate_features", "candidate_cells",
-    "candidate_mask"; `tbde.world.candidates`), for the candidate policy. `turns`: decisions in
-    turn (module docstring).
+    "candidate_mask"; `tbde.world.candidates`), for the candidate policy. `sectors=s`: also each
+    acting robot's nearest target per direction sector ("sector_cells", "sector_mask";
+    `tbde.world.sectors`), for DME-DRL. `turns`: decisions in turn (module docstring).
 
     ``env.world`` is the current episode's ExplorationWorld; ``env.world.metrics()`` stays
     available after a done until the next reset.
     """
 
     def __init__(self, maps: MapSource, config: WorldConfig | None = None, seed: int | None = None,
-                 device="cpu", distances: bool = False, candidates: int = 0, turns: bool = False):
+                 device="cpu", distances: bool = False, candidates: int = 0, turns: bool = False,
+                 sectors: int = 0):
         super().__init__(device=device, batch_size=torch.Size([]))
         self.turns = bool(turns)
         self._round: dict[int, int] = {}  # turns: goals chosen so far in this decision round
@@ -108,6 +110,9 @@ class ExplorationEnv(EnvBase):
         if isinstance(candidates, bool) or not isinstance(candidates, int) or not 0 <= candidates <= 1024:
             raise ValueError(f"candidates must be an integer in 0..1024 (0: none), got {candidates!r}")
         self.candidates = candidates
+        if isinstance(sectors, bool) or not isinstance(sectors, int) or not 0 <= sectors <= 64:
+            raise ValueError(f"sectors must be an integer in 0..64 (0: none), got {sectors!r}")
+        self.sectors = sectors
         self.config = self.core.config
         self.n_agents = n = self.core.n
         h, w = self.core.h, self.core.w
@@ -177,6 +182,11 @@ class ExplorationEnv(EnvBase):
                                                         device=dev)
             agent_obs["candidate_cells"] = Bounded(-1, h * w - 1, shape=(n, k), dtype=torch.int64, device=dev)
             agent_obs["candidate_mask"] = flag((n, k))
+        if self.sectors:
+            s = self.sectors
+            agent_obs = self.full_observation_spec[AGENTS, "observation"]
+            agent_obs["sector_cells"] = Bounded(-1, h * w - 1, shape=(n, s), dtype=torch.int64, device=dev)
+            agent_obs["sector_mask"] = flag((n, s))
         self.full_action_spec = Composite(
             {AGENTS: Composite({"action": Categorical(h * w, shape=(n,), dtype=torch.int64, device=dev)},
                                shape=(n,), device=dev)},
@@ -208,9 +218,9 @@ class ExplorationEnv(EnvBase):
     def _observation(self) -> TensorDict:
         if self.turns:
             arrays = self.core.observe(self.distances, self.candidates, fresh=self._round,
-                                       acting_robots=self._queue[:1])
+                                       acting_robots=self._queue[:1], sectors=self.sectors)
         else:
-            arrays = self.core.observe(self.distances, self.candidates)
+            arrays = self.core.observe(self.distances, self.candidates, sectors=self.sectors)
         td = observation_tensordict(arrays)
         self.full_action_spec[ACTION].update_mask(td.get(("agents", "action_mask")))
         _, metrics = self.core.metrics()

@@ -3,6 +3,7 @@
 from tbde.methods.assignment import Assignment
 from tbde.methods.base import Method
 from tbde.methods.coordinated_utility import CoordinatedUtility
+from tbde.methods.dme_drl import DMEDRLMethod
 from tbde.methods.nearest_frontier import NearestFrontier
 from tbde.methods.next_best_view import NextBestView
 from tbde.methods.planning_based import PlanningBased, predict_teammate
@@ -16,6 +17,7 @@ __all__ = [
     "METHODS",
     "Assignment",
     "CoordinatedUtility",
+    "DMEDRLMethod",
     "Method",
     "NearestFrontier",
     "NextBestView",

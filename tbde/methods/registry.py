@@ -5,6 +5,7 @@ from __future__ import annotations
 from tbde.methods.assignment import Assignment
 from tbde.methods.base import Method
 from tbde.methods.coordinated_utility import CoordinatedUtility
+from tbde.methods.dme_drl import DMEDRLMethod
 from tbde.methods.nearest_frontier import NearestFrontier
 from tbde.methods.next_best_view import NextBestView
 from tbde.methods.planning_based import PlanningBased
@@ -17,7 +18,7 @@ CLASSICAL_METHODS: dict[str, type[Method]] = {
     for cls in (NearestFrontier, NextBestView, PlanningBased, CoordinatedUtility, Assignment, RandomFrontier)
 }
 #: Methods that run a trained policy (they need ``checkpoint=``).
-LEARNED_METHODS: dict[str, type[Method]] = {PolicyMethod.name: PolicyMethod}
+LEARNED_METHODS: dict[str, type[Method]] = {cls.name: cls for cls in (PolicyMethod, DMEDRLMethod)}
 METHODS: dict[str, type[Method]] = {**CLASSICAL_METHODS, **LEARNED_METHODS}
 
 

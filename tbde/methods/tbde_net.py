@@ -19,9 +19,9 @@ from tbde.envs.keys import ACTION, IS_INIT, RECURRENT_C, RECURRENT_H, next_key
 from tbde.envs.observation import observation_tensordict, observe
 from tbde.methods.base import Method
 from tbde.modules.checkpoint import load_policy
-from tbde.modules.factory import decides_in_turn, env_candidates
+from tbde.modules.factory import any_team_and_map, decides_in_turn, env_candidates, model_config
 from tbde.modules.memory import find_lstm
-from tbde.modules.policy import uses_distances
+from tbde.modules.policy import policy_sectors, uses_distances
 from tbde.world.candidates import CandidateBuilder
 from tbde.world.world import ExplorationWorld
 
@@ -35,17 +35,27 @@ class PolicyMethod(Method):
     periodic evaluation)."""
 
     name = "tbde_net"
+    shipped = SHIPPED_CHECKPOINT
+    #: The action heads this method runs (a checkpoint of another model is refused).
+    action_heads = ("map", "candidates")
 
     def __init__(self, checkpoint: str | None = None, greedy: bool = True, device: str = "cpu"):
         if checkpoint is None:
-            if not SHIPPED_CHECKPOINT.is_file():
-                raise ValueError("method tbde_net needs checkpoint=<path> (a tbde-train checkpoint); the "
-                                 f"shipped one ({SHIPPED_CHECKPOINT}) is missing")
-            checkpoint = str(SHIPPED_CHECKPOINT)
+            if not self.shipped.is_file():
+                raise ValueError(f"method {self.name} needs checkpoint=<path> (a tbde-train checkpoint); the "
+                                 f"shipped one ({self.shipped}) is missing")
+            checkpoint = str(self.shipped)
 
         policy, meta = load_policy(checkpoint, device)
+        head = model_config(meta["model"]).action_head
+        if head not in self.action_heads:
+            raise ValueError(f"checkpoint {checkpoint} holds model.action_head={head!r} (model "
+                             f"{meta['model'].get('name')!r}); method {self.name} runs action heads "
+                             f"{list(self.action_heads)}" + (" (use method dme_drl)" if head == "directions"
+                                                              else ""))
         self._setup(policy, int(meta["n_agents"]), tuple(meta["map_shape"]), greedy, device,
                     env_candidates(meta["model"]), decides_in_turn(meta["model"]))
+        self.any_size = any_team_and_map(meta["model"])
 
     @classmethod
     def from_policy(cls, policy, n_agents: int, map_shape: tuple[int, int], greedy: bool = True,
@@ -59,6 +69,8 @@ class PolicyMethod(Method):
         self.turns = bool(turns)
         self.policy, self.n_agents, self.map_shape = policy, n_agents, map_shape
         self.candidates = candidates  # the candidate policy's tokens per robot (0: the pixel head)
+        self.sectors = policy_sectors(policy)  # DME-DRL's direction sectors (0: none)
+        self.any_size = bool(candidates)  # one copy of the weights for any team and map
         self._builder = CandidateBuilder() if candidates else None
         self.greedy, self.device = bool(greedy), torch.device(device)
         lstm = find_lstm(policy)
@@ -68,17 +80,18 @@ class PolicyMethod(Method):
         self._first = True
 
     def check_task(self, team_size: int, map_shape: tuple[int, int]) -> None:
-        if self.candidates:  # one copy of the weights, no layer sized by the map or the team
+        if self.any_size:  # one copy of the weights, no layer sized by the map or the team
             if min(map_shape) < 16:
-                raise ValueError(f"tbde_net needs maps of at least 16 x 16 cells, got {tuple(map_shape)}")
+                raise ValueError(f"{self.name} needs maps of at least 16 x 16 cells, got {tuple(map_shape)}")
             return
         if team_size != self.n_agents:
             raise ValueError(
-                f"tbde_net was trained for {self.n_agents} robots (one policy per robot); "
+                f"{self.name} was trained for {self.n_agents} robots (one policy per robot); "
                 f"it cannot run a team of {team_size}"
             )
         if tuple(map_shape) != self.map_shape:
-            raise ValueError(f"tbde_net was built for {self.map_shape} maps; this map is {tuple(map_shape)}")
+            raise ValueError(f"{self.name} was built for {self.map_shape} maps; this map is "
+                             f"{tuple(map_shape)}")
 
     def reset(self, n_robots: int) -> None:
         self.check_task(n_robots, self.map_shape)
@@ -93,7 +106,8 @@ class PolicyMethod(Method):
         if self.turns:
             return self._goals_in_turn(world)
         action = self._act(observation_tensordict(observe(world, self.distances, self.candidates,
-                                                          self._builder), device=self.device))
+                                                          self._builder, sectors=self.sectors),
+                                                  device=self.device))
         return {i: int(action[i]) for i in world.asking}
 
     def _act(self, td) -> torch.Tensor:
@@ -116,6 +130,6 @@ class PolicyMethod(Method):
         chosen: dict[int, int] = {}
         for i in world.asking:
             arrays = observe(world, self.distances, self.candidates, self._builder, fresh=chosen,
-                             acting_robots=[i])
+                             acting_robots=[i], sectors=self.sectors)
             chosen[i] = int(self._act(observation_tensordict(arrays, device=self.device))[i])
         return chosen

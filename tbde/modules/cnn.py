@@ -22,11 +22,14 @@ class CNNEncoder(nn.Module):
         d_model: int = 512,
         channels: tuple[int, ...] = (32, 64, 64, 64),
         pooled: int = 4,
+        downsample: int = 1,
         **_: object,
     ):
         super().__init__()
+        if downsample < 1:
+            raise ValueError(f"downsample must be >= 1, got {downsample}")
         self.in_channels, self.map_size = in_channels, tuple(map_size)
-        layers: list[nn.Module] = []
+        layers: list[nn.Module] = [nn.AvgPool2d(downsample, ceil_mode=True)] if downsample > 1 else []
         c_in = in_channels
         for i, c in enumerate(channels):
             k = 5 if i == 0 else 3

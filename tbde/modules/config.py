@@ -15,7 +15,7 @@ from tbde.world.config import ConfigError, need, one_of
 ENCODERS = ("transformer", "cnn")
 MEMORIES = ("lstm", "none")
 POOLS = ("mean", "flatten")
-ACTION_HEADS = ("map", "candidates")
+ACTION_HEADS = ("map", "candidates", "directions")
 
 
 @dataclass
@@ -53,11 +53,13 @@ class CriticConfig:
 class CNNConfig:
     channels: list[int] = field(default_factory=lambda: [32, 64, 64, 64])
     pooled: int = 4
+    downsample: int = 1  # average k x k blocks of the input first (k^2 cheaper convs)
 
     def __post_init__(self):
         need(len(self.channels) >= 1 and all(int(c) >= 1 for c in self.channels), "model.cnn.channels",
              "one or more sizes >= 1", self.channels)
         need(self.pooled >= 1, "model.cnn.pooled", ">= 1", self.pooled)
+        need(self.downsample >= 1, "model.cnn.downsample", ">= 1", self.downsample)
 
 
 @dataclass
@@ -69,6 +71,9 @@ class ModelConfig:
     # frontier candidates as tokens (tbde.modules.candidates; any map size and team size)
     action_head: str = "map"
     candidates: int = 32  # action_head=candidates: the nearest targets each robot scores
+    # action_head=directions (DME-DRL, model=dme_drl): direction sectors, each standing for its
+    # nearest frontier target (tbde.world.sectors)
+    sectors: int = 8
     # decisions in turn (training and evaluation): each asking robot decides after the earlier ones
     # and sees the goals its teammates in contact just chose; false: all at once (the paper)
     turns: bool = True
@@ -90,6 +95,7 @@ class ModelConfig:
     def __post_init__(self):
         one_of("model.action_head", self.action_head, ACTION_HEADS)
         need(1 <= self.candidates <= 1024, "model.candidates", "in 1..1024", self.candidates)
+        need(2 <= self.sectors <= 64, "model.sectors", "in 2..64", self.sectors)
         if self.action_head == "candidates":
             need(self.share_params, "model.share_params", "true for action_head=candidates (one copy "
                  "of the weights runs any team size)", self.share_params)

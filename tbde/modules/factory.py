@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
-from tbde.envs.keys import ACTION_MASK, CANDIDATE_ACTION_MASK
+from tbde.envs.keys import ACTION_MASK, CANDIDATE_ACTION_MASK, DIRECTION_ACTION_MASK
 from tbde.modules.candidates import make_candidate_actor_critic, make_candidate_value
 from tbde.modules.config import ModelConfig
 from tbde.modules.critic import make_critic
@@ -18,7 +18,8 @@ def model_config(cfg: ModelConfig | Mapping) -> ModelConfig:
 
 def _encoder_kwargs(cfg: ModelConfig) -> dict:
     if cfg.encoder == "cnn":
-        return {"d_model": cfg.d_model, "channels": tuple(cfg.cnn.channels), "pooled": int(cfg.cnn.pooled)}
+        return {"d_model": cfg.d_model, "channels": tuple(cfg.cnn.channels), "pooled": int(cfg.cnn.pooled),
+                "downsample": int(cfg.cnn.downsample)}
     return {"d_model": cfg.d_model, "n_layers": cfg.n_layers, "n_heads": cfg.n_heads, "grid": cfg.grid,
             "pool": cfg.pool}
 
@@ -43,6 +44,8 @@ def build_actor_critic(cfg: ModelConfig | Mapping, map_shape: tuple[int, int], n
         share_params=cfg.share_params,
         head_kwargs=head_kwargs,
         distances=cfg.distances,
+        action_head=cfg.action_head,
+        sectors=cfg.sectors,
         **enc,
     )
     critic = make_critic(
@@ -64,8 +67,8 @@ def build_value(cfg: ModelConfig | Mapping):
     """PPO's centralised value critic V(s) per robot (the candidate model only, sized like its actor)."""
     cfg = model_config(cfg)
     if cfg.action_head != "candidates":
-        raise ValueError("algo=ppo needs model.action_head=candidates (model=tbde_candidates); the pixel "
-                         f"head ({cfg.action_head!r}) trains with algo=maddpg")
+        raise ValueError("algo=ppo needs model.action_head=candidates (model=tbde_candidates); "
+                         f"model.action_head={cfg.action_head!r} trains with algo=maddpg")
     return make_candidate_value(cfg.d_model, cfg.n_heads, cfg.n_layers, cfg.grid, cfg.mlp_hidden[0])
 
 
@@ -73,6 +76,21 @@ def env_candidates(cfg: ModelConfig | Mapping) -> int:
     """How many candidate tokens per robot the env must emit for this model (0: none)."""
     cfg = model_config(cfg)
     return cfg.candidates if cfg.action_head == "candidates" else 0
+
+
+def env_sectors(cfg: ModelConfig | Mapping) -> int:
+    """How many direction sectors per robot the env must emit for this model (0: none)."""
+    cfg = model_config(cfg)
+    return cfg.sectors if cfg.action_head == "directions" else 0
+
+
+def any_team_and_map(cfg: ModelConfig | Mapping) -> bool:
+    """Whether one copy of the weights runs any team size and map size: the candidate model, or
+    shared weights over the CNN encoder (adaptive pooling) without the paper's map-sized pixel head."""
+    cfg = model_config(cfg)
+    if cfg.action_head == "candidates":
+        return True
+    return cfg.action_head == "directions" and cfg.share_params and cfg.encoder == "cnn"
 
 
 def decides_in_turn(cfg: ModelConfig | Mapping) -> bool:
@@ -85,4 +103,5 @@ def decides_in_turn(cfg: ModelConfig | Mapping) -> bool:
 
 def action_mask_key(cfg: ModelConfig | Mapping):
     """The key of the mask the model's actions are drawn under (the loss's ``action_mask``)."""
-    return CANDIDATE_ACTION_MASK if model_config(cfg).action_head == "candidates" else ACTION_MASK
+    head = model_config(cfg).action_head
+    return {"candidates": CANDIDATE_ACTION_MASK, "directions": DIRECTION_ACTION_MASK}.get(head, ACTION_MASK)

@@ -31,16 +31,20 @@ from tbde.envs.keys import (
     ACTION_LOG_PROB,
     ACTION_MASK,
     CELL,
+    DIRECTION_ACTION_MASK,
     EMBEDDING,
     LOCAL_MAP,
     LOGITS,
     MEMORY,
+    SECTOR_CELLS,
+    SECTOR_MASK,
     TARGET_DISTANCE,
     TEAMMATE_CELL,
     TEAMMATE_GOAL,
 )
 from tbde.modules.agents import AgentStack
 from tbde.modules.channels import PolicyChannels
+from tbde.modules.directions import DirectionHead
 from tbde.modules.encoders import make_encoder
 from tbde.modules.heads import MapHead, SkipHead
 from tbde.modules.layers import make_mlp
@@ -94,9 +98,14 @@ class TBDEPolicyNet(nn.Module):
         share_params: bool = False,
         head_kwargs: dict | None = None,
         distances: bool = False,
+        action_head: str = "map",
+        sectors: int = 8,
         **encoder_kwargs,
     ):
         super().__init__()
+        if action_head not in ("map", "directions"):
+            raise ValueError(f"action_head must be 'map' or 'directions', got {action_head!r}")
+        self.action_head = action_head
         if memory not in ("lstm", "none"):
             raise ValueError(f"memory must be 'lstm' or 'none', got {memory!r}")
         if not share_params and (n_agents is None or n_agents < 1):
@@ -113,7 +122,10 @@ class TBDEPolicyNet(nn.Module):
             self.lstm = AgentLSTM(feat, lstm_hidden or feat, n_agents=n_agents, shared=share_params)
             feat = lstm_hidden or feat
         head_kwargs = dict(head_kwargs or {})
-        self.skip = bool(head_kwargs.pop("skip", False))
+        self.skip = bool(head_kwargs.pop("skip", False)) and action_head == "map"
+        if action_head == "directions":  # DME-DRL: one logit per direction sector
+            self.head = DirectionHead(feat, sectors, n_agents, share_params)
+            return
         distance_scale = float(head_kwargs.pop("skip_distance_scale", 1.0))
         skip = self.trunk.channels.n_layers if self.skip else 0
         heads = AgentStack(lambda: MapHead(feat, self.map_size, skip_channels=skip, **head_kwargs), n_agents,
@@ -128,6 +140,10 @@ class TBDEPolicyNet(nn.Module):
         if self.lstm is not None:
             mods.append(self.lstm)
             key = MEMORY
+        if self.action_head == "directions":
+            mods.append(TensorDictModule(self.head, in_keys=[key, SECTOR_CELLS, SECTOR_MASK, ACTION_MASK],
+                                         out_keys=[LOGITS, DIRECTION_ACTION_MASK]))
+            return TensorDictSequential(*mods)
         head_in = [key] + (self.obs_keys if self.skip else [])
         mods.append(TensorDictModule(self.head, in_keys=head_in, out_keys=[LOGITS]))
         return TensorDictSequential(*mods)
@@ -135,8 +151,8 @@ class TBDEPolicyNet(nn.Module):
     def forward(self, *obs):
         """Feed-forward logits from the observation tensors in ``obs_keys`` order (memory="none"
         only; the LSTM runs through ``td_module``)."""
-        if self.lstm is not None:
-            raise RuntimeError("the LSTM policy runs on TensorDicts: use td_module() / make_policy()")
+        if self.lstm is not None or self.action_head != "map":
+            raise RuntimeError("this policy runs on TensorDicts: use td_module() / make_policy()")
         z = self.trunk(*obs)
         return self.head(z, *obs) if self.skip else self.head(z)
 
@@ -151,9 +167,10 @@ def make_policy(map_size=(222, 222), encoder="transformer", memory="lstm", retur
     its LSTM with ``tbde.modules.memory.find_lstm``).
     """
     net = TBDEPolicyNet(map_size, encoder, memory, **kwargs)
+    mask = DIRECTION_ACTION_MASK if net.action_head == "directions" else ACTION_MASK
     actor = ProbabilisticActor(
         net.td_module(),
-        in_keys={"logits": LOGITS, "mask": ACTION_MASK},
+        in_keys={"logits": LOGITS, "mask": mask},
         out_keys=[ACTION],
         distribution_class=MaskedCategorical,
         return_log_prob=return_log_prob,
@@ -161,6 +178,11 @@ def make_policy(map_size=(222, 222), encoder="transformer", memory="lstm", retur
         default_interaction_type=InteractionType.RANDOM,
     )
     return actor
+
+
+def policy_sectors(actor: nn.Module) -> int:
+    """The direction sectors a policy scores (``ExplorationEnv(sectors=...)``; 0: not DME-DRL's head)."""
+    return next((m.n_sectors for m in actor.modules() if isinstance(m, DirectionHead)), 0)
 
 
 def uses_distances(actor: nn.Module) -> bool:

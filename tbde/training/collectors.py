@@ -8,7 +8,7 @@ from torchrl.envs import Compose, InitTracker, RewardSum, TransformedEnv
 from tbde.envs.keys import EPISODE_REWARD, REWARD
 from tbde.envs.torchrl_env import ExplorationEnv
 from tbde.modules.memory import find_lstm, primer
-from tbde.modules.policy import uses_distances
+from tbde.modules.policy import policy_sectors, uses_distances
 from tbde.training.config import CollectorConfig
 from tbde.world.config import WorldConfig
 from tbde.world.maps import GridMap
@@ -24,13 +24,14 @@ class EnvFactory:
         self.candidates = candidates  # the candidate policy's tokens per robot
         self.turns = turns  # decisions in turn
         self.distances = uses_distances(policy)  # the model's extra observation keys
+        self.sectors = policy_sectors(policy)
         self.transforms = [InitTracker(), RewardSum(in_keys=[REWARD], out_keys=[EPISODE_REWARD])]
         if find_lstm(policy) is not None:
             self.transforms.append(primer(policy, n_agents))
 
     def __call__(self) -> TransformedEnv:
         env = ExplorationEnv(self.maps, self.world, seed=self.seed, distances=self.distances,
-                             candidates=self.candidates, turns=self.turns)
+                             candidates=self.candidates, turns=self.turns, sectors=self.sectors)
         if self.rng_state is not None:
             env.core.rng.bit_generator.state = self.rng_state
         return TransformedEnv(env, Compose(*[t.clone() for t in self.transforms]))

@@ -23,6 +23,8 @@ from torchrl.envs.transforms import Transform
 from tbde.envs.keys import (
     ACTION_LOG_PROB,
     ACTION_MASK,
+    CANDIDATE_ACTION_MASK,
+    DIRECTION_ACTION_MASK,
     EMBEDDING,
     GLOBAL_MAP,
     LOCAL_MAP,
@@ -39,8 +41,9 @@ MASK_KEYS = [ACTION_MASK]
 #: Float maps (the planner's path lengths in cells, ``ExplorationEnv(distances=True)``) stored as
 #: float16: 3 significant digits, exact for integers up to 2048, enough for an input feature.
 HALF_KEYS = [TARGET_DISTANCE]
-#: Recomputed by the policy from the observation and recurrent state: never stored.
-DROP_KEYS = [LOGITS, EMBEDDING, MEMORY, ACTION_LOG_PROB]
+#: Recomputed by the policy from the observation and recurrent state: never stored (the heads'
+#: own action masks are H*W bools per robot).
+DROP_KEYS = [LOGITS, EMBEDDING, MEMORY, ACTION_LOG_PROB, CANDIDATE_ACTION_MASK, DIRECTION_ACTION_MASK]
 
 
 def pack_grid(grid: torch.Tensor) -> torch.Tensor:
