@@ -105,6 +105,8 @@ def test_bad_dme_drl_settings_are_named(compose_cfg):
         compose_cfg("train", "model=dme_drl", "model.sectors=1")
     with pytest.raises(ValueError, match=r"model\.cnn\.downsample"):
         compose_cfg("train", "model=dme_drl", "model.cnn.downsample=0")
+    with pytest.raises(ValueError, match=r"trainer\.warm_start\.episodes"):
+        compose_cfg("train", "model=dme_drl", "trainer.warm_start.episodes=5")
     with pytest.raises(ValueError, match="algo=ppo needs model.action_head=candidates"):
         from tbde.modules.factory import build_value
 

@@ -143,3 +143,19 @@ def test_ppo_trains_end_to_end_and_init_starts_from_a_checkpoint(tmp_path, tiny_
     with pytest.raises(CheckpointError, match="model.d_model"):
         Trainer(tiny_cfg(tmp_path / "x", "model=tbde_candidates", "model.d_model=32",
                          f"init={first / 'checkpoints' / 'last.pt'}"), tmp_path / "x")
+
+
+def test_the_ppo_preset_starts_from_the_shipped_cloned_policy(compose_cfg):
+    """preset=paper_candidates_ppo (the shipped tbde_net's RL stage) composes, and its init= is the
+    behaviour-cloned checkpoint shipped beside it, which loads as a candidate policy."""
+    import pathlib
+
+    from tbde.modules.checkpoint import load_policy
+    from tbde.objectives.config import PPOConfig
+
+    cfg = compose_cfg("train", "preset=paper_candidates_ppo")
+    assert isinstance(cfg.algo, PPOConfig) and cfg.model.action_head == "candidates"
+    assert cfg.env.reward.kind == "time" and cfg.trainer.warm_start.episodes == 0
+    root = pathlib.Path(__file__).resolve().parents[1]
+    _, meta = load_policy(root / cfg.init, "cpu")
+    assert meta["model"]["action_head"] == "candidates"

@@ -162,3 +162,7 @@ class TrainConfig:
         need(self.map_size >= 16, "map_size", ">= 16", self.map_size)
         need(self.device == "auto" or self.device == "cpu" or self.device.startswith("cuda"), "device",
              "auto, cpu, cuda or cuda:<index>", self.device)
+        # a teacher's goal is rarely its sector's nearest target: cloning would drop most labels
+        need(self.trainer.warm_start.episodes == 0 or self.model.action_head != "directions",
+             "trainer.warm_start.episodes", "0 for model.action_head=directions (DME-DRL trains by MADDPG)",
+             self.trainer.warm_start.episodes)
