@@ -29,6 +29,16 @@ def test_every_direction_lands_in_its_sector():
     assert sector_of(ROBOT, cells, W, 4).tolist() == [0, 1, 1, 2, 2, 3, 3, 0]  # 45 deg: counterclockwise
     out, mask = sector_targets(ROBOT, cells, np.full(8, 5.0), W, 8)
     assert out.tolist() == cells.tolist() and mask.all()
+    # exactly on a boundary (where arctan2 rounds): the sector counterclockwise of it
+    south, west = flat(15, 10), flat(10, 5)
+    assert sector_of(ROBOT, np.array([south]), W, 6).tolist() == [5]  # [270, 330) degrees
+    assert sector_of(ROBOT, np.array([west]), W, 3).tolist() == [2]  # [180, 300) degrees
+    for n in range(2, 17):  # every boundary ray on a 30-cell square goes counterclockwise
+        for r, c in [(10 - 9, 10 + 9), (10 - 9, 10), (10 + 9, 10), (10, 10 - 9), (10 + 9, 10 - 9)]:
+            deg = np.degrees(np.arctan2(-(r - 10), c - 10)) % 360
+            lower = (deg + 180.0 / n) / (360.0 / n)
+            if abs(lower - round(lower)) < 1e-6:
+                assert sector_of(ROBOT, np.array([flat(r, c)]), W, n)[0] == round(lower) % n
 
 
 def test_nearest_by_path_in_its_sector_and_empty_sectors_masked():
@@ -70,6 +80,12 @@ def test_head_masks_exactly_the_sector_targets():
     assert mask[0].nonzero().flatten().tolist() == [4, 17]
     assert mask[1].nonzero().flatten().tolist() == [3]
     assert logits[0, 4] == 1.0 and logits[0, 17] == 3.0
+    # a real target at cell 0 beside empty sectors (-1) keeps its mask and logit
+    at_zero = torch.tensor([[0, -1, -1, -1]])
+    env0 = torch.zeros(1, n_cells, dtype=torch.bool)
+    env0[0, 0] = True
+    logits, mask = sector_logits_to_cells(torch.tensor([[2.5, 1.0, 1.0, 1.0]]), at_zero, at_zero >= 0, env0)
+    assert mask[0].nonzero().flatten().tolist() == [0] and logits[0, 0] == 2.5
     head = DirectionHead(8, 4, n_agents=2, shared=False)
     with pytest.raises(ValueError, match="model.sectors"):
         head(torch.zeros(2, 8), torch.zeros(2, 3, dtype=torch.long), torch.ones(2, 3, dtype=torch.bool),
@@ -90,6 +106,29 @@ def test_observation_sectors_are_what_the_robot_knows(small_map, small_world):
         assert set(arrays["sector_cells"][i][mask].tolist()) <= set(t.cells.tolist())
     td = observation_tensordict(arrays)
     assert td["agents", "observation", "sector_cells"].shape == (world.n, 8)
+    first = world.asking[0]  # a turn: only the deciding robot gets sectors
+    turn = observe(world, sectors=8, acting_robots=[first])
+    assert turn["sector_mask"][first].any()
+    assert not np.delete(turn["sector_mask"], first, axis=0).any()
+    assert (np.delete(turn["sector_cells"], first, axis=0) == -1).all()
+
+
+@pytest.mark.parametrize("shared", [True, False])
+def test_shared_weights_run_any_team_and_map_size(shared, compose_cfg):
+    from tbde.methods import PolicyMethod
+    from tbde.modules.factory import build_actor_critic
+
+    share = f"model.share_params={str(shared).lower()}"
+    model = compose_cfg("train", "preset=smoke", "model=dme_drl", share).model
+    actor, _ = build_actor_critic(model, (40, 40), 2)
+    method = PolicyMethod.from_policy(actor, 2, (40, 40))
+    assert method.sectors == 8
+    if shared:
+        method.check_task(5, (64, 64))
+    else:
+        method.check_task(2, (40, 40))
+        with pytest.raises(ValueError, match="trained for 2 robots"):
+            method.check_task(3, (40, 40))
 
 
 def test_the_dme_drl_method_refuses_a_checkpoint_of_another_model():
@@ -146,3 +185,23 @@ def test_dme_drl_trains_end_to_end_and_runs_as_its_method(tmp_path, tiny_cfg):
     assert (m.completed or m.truncated) and chosen
     with pytest.raises(ValueError, match="use method dme_drl"):
         PolicyMethod(checkpoint=summary["checkpoint"])
+
+
+def test_a_labelled_dme_drl_checkpoint_runs_as_dme_drl(tmp_path, compose_cfg):
+    """``tbde-eval checkpoints=[<label>:<path>]`` picks the method from the checkpoint's model."""
+    import dataclasses
+
+    from tbde.cli.evaluate import build_sweep
+    from tbde.methods import DMEDRLMethod, make_method
+    from tbde.methods.tbde_net import SHIPPED_CHECKPOINT
+    from tbde.modules.checkpoint import save_checkpoint
+    from tbde.modules.factory import build_actor_critic
+
+    model = compose_cfg("train", "preset=smoke", "model=dme_drl").model
+    actor, _ = build_actor_critic(model, (40, 40), 2)
+    path = save_checkpoint(tmp_path / "dme.pt", {"model": dataclasses.asdict(model), "n_agents": 2,
+                                                 "map_shape": (40, 40), "actor": actor.state_dict()})
+    sweep = build_sweep(compose_cfg("eval", f"checkpoints=[d:{path},c:{SHIPPED_CHECKPOINT}]",
+                                    "methods=[nearest_frontier]"))
+    assert sweep.methods == ("nearest_frontier", "dme_drl:d", "tbde_net:c")
+    assert isinstance(make_method("dme_drl:d", **sweep.method_params["dme_drl:d"]), DMEDRLMethod)

@@ -22,6 +22,7 @@ from tbde.evaluation.config import EvalConfig
 from tbde.evaluation.report import check_baselines
 from tbde.evaluation.sweep import CURVE_COLUMNS, RESULT_COLUMNS, read_rows
 from tbde.methods.config import method_params
+from tbde.methods.registry import learned_method
 
 
 def build_sweep(cfg: EvalConfig) -> Sweep:
@@ -35,9 +36,10 @@ def build_sweep(cfg: EvalConfig) -> Sweep:
             methods.append(name)
     if cfg.checkpoint:
         params.setdefault("tbde_net", {})["checkpoint"] = cfg.checkpoint
-    for label, path in cfg.labelled_checkpoints().items():  # tbde_net:<label>, one per checkpoint
-        methods.append(f"tbde_net:{label}")
-        params[f"tbde_net:{label}"] = {"checkpoint": path}
+    for label, path in cfg.labelled_checkpoints().items():  # tbde_net:<label> (or dme_drl:), one each
+        name = f"{learned_method(path)}:{label}"
+        methods.append(name)
+        params[name] = {"checkpoint": path}
     return Sweep(
         methods=tuple(methods),
         team_sizes=tuple(cfg.team_sizes),

@@ -36,6 +36,7 @@ class EvalConfig:
     baselines: list[str] = field(default_factory=lambda: ["nearest_frontier"])
     checkpoint: str | None = None  # shortcut for method tbde_net's checkpoint
     # several learned policies side by side: each "<label>:<checkpoint>" adds method tbde_net:<label>
+    # (dme_drl:<label> for a DME-DRL checkpoint)
     checkpoints: list[str] = field(default_factory=list)
     workers: int = 2  # processes
     out: str | None = None  # None: Hydra's run folder; an existing folder resumes its sweep

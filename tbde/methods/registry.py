@@ -11,6 +11,8 @@ from tbde.methods.next_best_view import NextBestView
 from tbde.methods.planning_based import PlanningBased
 from tbde.methods.random_frontier import RandomFrontier
 from tbde.methods.tbde_net import PolicyMethod
+from tbde.modules.checkpoint import load_policy
+from tbde.modules.factory import model_config
 
 #: Methods that need nothing but the robot's view.
 CLASSICAL_METHODS: dict[str, type[Method]] = {
@@ -38,3 +40,10 @@ def make_method(name: str, **params) -> Method:
         return cls(**params)
     except TypeError as err:  # an unknown keyword
         raise ValueError(f"bad parameters for method {name!r}: {err}") from err
+
+
+def learned_method(checkpoint: str) -> str:
+    """The learned method that runs a checkpoint: its model's action head decides."""
+    _, meta = load_policy(checkpoint)
+    head = model_config(meta["model"]).action_head
+    return next(name for name, cls in LEARNED_METHODS.items() if head in cls.action_heads)

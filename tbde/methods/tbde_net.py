@@ -19,7 +19,7 @@ from tbde.envs.keys import ACTION, IS_INIT, RECURRENT_C, RECURRENT_H, next_key
 from tbde.envs.observation import observation_tensordict, observe
 from tbde.methods.base import Method
 from tbde.modules.checkpoint import load_policy
-from tbde.modules.factory import any_team_and_map, decides_in_turn, env_candidates, model_config
+from tbde.modules.factory import decides_in_turn, env_candidates, model_config, runs_any_size
 from tbde.modules.memory import find_lstm
 from tbde.modules.policy import policy_sectors, uses_distances
 from tbde.world.candidates import CandidateBuilder
@@ -55,7 +55,6 @@ class PolicyMethod(Method):
                                                               else ""))
         self._setup(policy, int(meta["n_agents"]), tuple(meta["map_shape"]), greedy, device,
                     env_candidates(meta["model"]), decides_in_turn(meta["model"]))
-        self.any_size = any_team_and_map(meta["model"])
 
     @classmethod
     def from_policy(cls, policy, n_agents: int, map_shape: tuple[int, int], greedy: bool = True,
@@ -70,7 +69,7 @@ class PolicyMethod(Method):
         self.policy, self.n_agents, self.map_shape = policy, n_agents, map_shape
         self.candidates = candidates  # the candidate policy's tokens per robot (0: the pixel head)
         self.sectors = policy_sectors(policy)  # DME-DRL's direction sectors (0: none)
-        self.any_size = bool(candidates)  # one copy of the weights for any team and map
+        self.any_size = runs_any_size(policy)  # one copy of the weights for any team and map
         self._builder = CandidateBuilder() if candidates else None
         self.greedy, self.device = bool(greedy), torch.device(device)
         lstm = find_lstm(policy)

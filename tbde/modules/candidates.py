@@ -21,7 +21,7 @@ from torch import nn
 from torchrl.modules import MaskedCategorical, ProbabilisticActor
 
 from tbde.envs import keys
-from tbde.modules.layers import make_mlp
+from tbde.modules.layers import make_mlp, scatter_to_cells
 from tbde.world.candidates import N_FEATURES
 
 MAP_CHANNELS = 5  # unknown, free, obstacle, own position, teammates' positions
@@ -107,11 +107,7 @@ class CandidatePolicyNet(nn.Module):
         pad[:, 0] &= mask.any(-1)
         out = self.decoder(tok, mem, tgt_key_padding_mask=pad)
         scores = self.pointer(out).squeeze(-1).reshape(*lead, -1)  # (..., k)
-        logits = torch.zeros(*lead, h * w, device=scores.device, dtype=scores.dtype)
-        idx = cand_cells.clamp(min=0)
-        logits = logits.scatter(-1, idx, torch.where(cand_mask, scores, torch.zeros_like(scores)))
-        action_mask = torch.zeros(*lead, h * w, device=scores.device, dtype=torch.bool)
-        action_mask = action_mask.scatter(-1, idx, cand_mask)
+        logits, action_mask = scatter_to_cells(scores, cand_cells, cand_mask, h * w)
         # a robot without candidates keeps the env's placeholder: its own cell
         none = ~cand_mask.any(-1, keepdim=True)
         own = (cell[..., 0] * w + cell[..., 1]).long().unsqueeze(-1)

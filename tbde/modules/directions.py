@@ -13,6 +13,7 @@ import torch
 from torch import nn
 
 from tbde.modules.agents import AgentStack
+from tbde.modules.layers import scatter_to_cells
 
 
 def sector_logits_to_cells(scores: torch.Tensor, sector_cells: torch.Tensor, sector_mask: torch.Tensor,
@@ -20,10 +21,7 @@ def sector_logits_to_cells(scores: torch.Tensor, sector_cells: torch.Tensor, sec
     """(logits (..., H*W), mask (..., H*W)) from per-sector scores (..., S); ``action_mask`` is the
     env's (it gives H*W, and the placeholder of a robot without sectors)."""
     size = action_mask.shape[-1]
-    idx = sector_cells.clamp(min=0)
-    logits = torch.zeros(*scores.shape[:-1], size, device=scores.device, dtype=scores.dtype)
-    logits = logits.scatter(-1, idx, torch.where(sector_mask, scores, torch.zeros_like(scores)))
-    mask = torch.zeros_like(action_mask).scatter(-1, idx, sector_mask)
+    logits, mask = scatter_to_cells(scores, sector_cells, sector_mask, size)
     none = ~sector_mask.any(-1, keepdim=True)
     return logits, mask | (action_mask & none)
 

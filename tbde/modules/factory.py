@@ -5,9 +5,12 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 from tbde.envs.keys import ACTION_MASK, CANDIDATE_ACTION_MASK, DIRECTION_ACTION_MASK
-from tbde.modules.candidates import make_candidate_actor_critic, make_candidate_value
+from tbde.modules.agents import AgentStack
+from tbde.modules.candidates import CandidatePolicyNet, make_candidate_actor_critic, make_candidate_value
 from tbde.modules.config import ModelConfig
 from tbde.modules.critic import make_critic
+from tbde.modules.directions import DirectionHead
+from tbde.modules.mfe import TransformerMFE
 from tbde.modules.policy import make_policy
 
 
@@ -84,13 +87,17 @@ def env_sectors(cfg: ModelConfig | Mapping) -> int:
     return cfg.sectors if cfg.action_head == "directions" else 0
 
 
-def any_team_and_map(cfg: ModelConfig | Mapping) -> bool:
-    """Whether one copy of the weights runs any team size and map size: the candidate model, or
-    shared weights over the CNN encoder (adaptive pooling) without the paper's map-sized pixel head."""
-    cfg = model_config(cfg)
-    if cfg.action_head == "candidates":
+def runs_any_size(actor) -> bool:
+    """Whether one copy of an actor's weights runs any team size and map size: the candidate
+    policy, or DME-DRL's direction head with shared weights over the CNN encoder (it pools
+    adaptively; the paper's pixel head and the MFE's patch layer are sized by the map)."""
+    mods = list(actor.modules())
+    if any(isinstance(m, CandidatePolicyNet) for m in mods):
         return True
-    return cfg.action_head == "directions" and cfg.share_params and cfg.encoder == "cnn"
+    heads = [m for m in mods if isinstance(m, DirectionHead)]
+    stacks = [m for m in mods if isinstance(m, AgentStack)]
+    mfe = any(isinstance(m, TransformerMFE) for m in mods)
+    return bool(heads) and all(m.shared for m in stacks) and not mfe
 
 
 def decides_in_turn(cfg: ModelConfig | Mapping) -> bool:

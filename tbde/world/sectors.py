@@ -21,7 +21,9 @@ def sector_of(cell: tuple[int, int], target_cells: np.ndarray, w: int, n: int) -
     dc = (t % w - int(cell[1])).astype(np.float64)
     angle = np.arctan2(-dr, dc)  # counterclockwise from east, north up
     width = 2.0 * np.pi / n
-    return (np.floor((angle + width / 2.0) / width).astype(np.int64)) % n
+    # a ray on a boundary belongs to the sector counterclockwise of it; the epsilon absorbs the
+    # rounding of arctan2 (e.g. due south with 6 sectors)
+    return (np.floor((angle + width / 2.0) / width + 1e-9).astype(np.int64)) % n
 
 
 def sector_targets(cell: tuple[int, int], target_cells: np.ndarray, distances: np.ndarray, w: int,
