@@ -134,6 +134,10 @@ def test_candidate_model_trains_end_to_end(tmp_path, tiny_cfg, warm_start):
                              "trainer.warm_start.beta_episodes=2", "trainer.warm_start.team_sizes=[2,3]"),
                     out)
     assert summary["episodes"] == 4 and summary["updates"] > 0
+    if warm_start:  # the summary says what the cloning did
+        assert summary["warm_start"]["episodes"] == warm_start and summary["warm_start"]["samples"] > 0
+    else:
+        assert "warm_start" not in summary
     method = PolicyMethod(checkpoint=summary["checkpoint"])
     method.check_task(3, (64, 64))  # team- and map-size agnostic
 

@@ -1,7 +1,8 @@
 # @package _global_
 # DME-DRL on the paper's world (222 x 222 maps, 12 m LiDAR, 5 m communication): trained by MADDPG
-# alone, as in its paper (no behaviour cloning), with the time reward (env.reward.kind: time) on the
-# paper's 10 training maps, 3 robots (the shared actor then runs teams of 2 to 4);
+# alone, as in its paper (no behaviour cloning), with the time reward (env.reward.kind: time) and
+# potential-based shaping by explored fraction under the learner's own discount (0.95 per second;
+# Ng et al. 1999) on the paper's 10 training maps, 3 robots (the shared actor then runs teams of 2 to 4);
 # tbde-train preset=paper_dme_drl (<= 55 min on 2 CPU cores).
 defaults:
   - override /model: dme_drl
@@ -9,9 +10,10 @@ env:
   n_robots: 3
   reward:
     kind: time
+    shaping: 100.0
+    shaping_gamma: 0.95
 algo:
-  lr_actor: 3.0e-4
-  lr_critic: 3.0e-4
+  gamma: 0.95
   tau: 0.005
   discount: time
 trainer:

@@ -237,8 +237,12 @@ class Trainer:
             self.evaluate()
         last = self.save("last.pt")
         plot_learning_curve(self.out)
-        return {"stop": stop, "checkpoint": str(last), **self.counters,
-                "best_eval_time_s": self.best["time_s"], "best_episode": self.best["episode"]}
+        summary = {"stop": stop, "checkpoint": str(last), **self.counters,
+                   "best_eval_time_s": self.best["time_s"], "best_episode": self.best["episode"]}
+        report = getattr(self, "warm_start_report", None)
+        if report is not None:  # what the cloning did: its episodes, kept decisions, agreement, loss
+            summary["warm_start"] = dataclasses.asdict(report)
+        return summary
 
 
 def finished_episodes(batch):
