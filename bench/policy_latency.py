@@ -41,7 +41,8 @@ def main() -> None:
         times.append((time.perf_counter() - t0) / max(1, len(goals)))
         world.step(nf.goals(world))  # move on with nearest frontier: the timing is the policy's alone
     ms = np.array(times[3:]) * 1000  # the first calls compile numba kernels
-    print(json.dumps({"method": args.method, "map": 222, "robots": args.robots, "threads": args.threads, "decisions": len(ms),
+    print(json.dumps({"method": args.method, "map": 222, "robots": args.robots, "threads": args.threads,
+                      "decisions": len(ms),
                       "ms_per_robot_decision_median": round(float(np.median(ms)), 2),
                       "ms_p90": round(float(np.percentile(ms, 90)), 2)}))
 
