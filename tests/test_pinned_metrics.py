@@ -64,11 +64,13 @@ def test_tiny_training_run_is_pinned(tmp_path, one_thread):
     train(cfg, out)
     rows = list(csv.DictReader(open(out / "train.csv")))
     got = [(r["return"], r["time_s"], r["loss_actor"], r["loss_value"], r["updates"]) for r in rows]
+    # re-pinned for decisions in turn by default (model.turns: one env step per deciding robot, so
+    # more frames and updates) and an LSTM that advances only on the robot's own decisions
     assert got == [
-        ("88.36", "0.20000000298023224", "0.1143", "0.00929", "1"),
-        ("-2.1", "1.7999999523162842", "0.1143", "0.00929", "1"),
-        ("-185.15", "2.700000047683716", "0.26003", "0.25785", "3"),
-        ("-133.88", "3.5", "0.20679", "0.00082", "4"),
+        ("88.36", "0.20000000298023224", "0.02515", "0.00728", "1"),
+        ("6.46", "3.200000047683716", "0.07527", "0.00275", "2"),
+        ("-185.15", "2.700000047683716", "0.0417", "0.12494", "5"),
+        ("-166.33", "4.0", "0.00783", "0.12719", "8"),
     ]
     evals = [(r["time_s"], r["nf_time_s"], r["rf_time_s"]) for r in csv.DictReader(open(out / "eval.csv"))]
-    assert evals == [("2.2", "2.2", "2.0"), ("2.6", "2.2", "2.0"), ("2.8", "2.2", "2.0")]
+    assert evals == [("2.6", "2.2", "2.0"), ("2.1", "2.2", "2.0"), ("3.05", "2.2", "2.0")]
