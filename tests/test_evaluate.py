@@ -117,6 +117,28 @@ def test_an_interrupted_sweep_resumes_without_repeating_or_losing_episodes(tmp_p
     assert len({(r["method"], r["map_id"], r["run"]) for r in curves}) == 8
 
 
+def test_one_sweep_at_a_time_per_folder(tmp_path, small_sweep, monkeypatch):
+    """A second tbde-eval on a folder another one is writing is refused (their appends would
+    duplicate rows); a lock left by a killed process is taken over; the lock goes with the run."""
+    import subprocess
+    import sys
+
+    live = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        (tmp_path / ".lock").write_text(str(live.pid))
+        with pytest.raises(SweepError, match=f"another tbde-eval \\(pid {live.pid}\\)"):
+            run_sweep(small_sweep(runs=1), tmp_path, progress=False)
+        assert not (tmp_path / "results.csv").exists() or not rows_of(tmp_path / "results.csv")
+    finally:
+        live.kill()
+        live.wait()
+    (tmp_path / ".lock").write_text(str(live.pid))  # its process is gone now: a stale lock
+    monkeypatch.setattr(sweep_mod, "run_task", lambda sw, t: (_ for _ in ()).throw(KeyboardInterrupt))
+    with pytest.raises(KeyboardInterrupt):  # the run starts (the stale lock is taken over) ...
+        run_sweep(small_sweep(runs=1), tmp_path, progress=False)
+    assert not (tmp_path / ".lock").exists()  # ... and an interrupted run leaves no lock behind
+
+
 @pytest.mark.slow
 def test_parallel_sweep_matches_the_serial_one(tmp_path, small_sweep):
     serial = run_sweep(small_sweep(), tmp_path / "a", workers=1, progress=False)

@@ -288,11 +288,51 @@ def _one_thread_per_worker() -> None:
     torch.set_num_threads(1)
 
 
+def _lock(out: pathlib.Path) -> pathlib.Path:
+    """Claim ``out`` for this process (``out/.lock`` holds its pid): two sweeps appending to one
+    results.csv would duplicate rows. A lock left by a process that is gone (killed) is taken over."""
+    lock = out / ".lock"
+    for _ in range(2):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            text = lock.read_text().strip()
+            pid = int(text) if text.isdigit() else None
+            if pid is not None and pid != os.getpid() and _alive(pid):
+                raise SweepError(f"{out} is being written by another tbde-eval (pid {pid}); wait for it "
+                                 f"or use another out= folder") from None
+            lock.unlink(missing_ok=True)  # stale: its process is gone
+            continue
+        with os.fdopen(fd, "w") as f:
+            f.write(str(os.getpid()))
+        return lock
+    raise SweepError(f"could not claim {out} ({lock})")
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
 def run_sweep(sweep: Sweep, out: str | os.PathLike, workers: int = 1, progress: bool = True) -> list[dict]:
-    """Run every task not yet in `out`/results.csv; returns all result rows."""
+    """Run every task not yet in `out`/results.csv; returns all result rows. One sweep at a time
+    per folder (``out/.lock``)."""
     out = pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
     sweep.check()
+    lock = _lock(out)
+    try:
+        return _run_locked(sweep, out, workers, progress)
+    finally:
+        lock.unlink(missing_ok=True)
+
+
+def _run_locked(sweep: Sweep, out: pathlib.Path, workers: int, progress: bool) -> list[dict]:
     ident_path = out / "sweep.json"
     identity = sweep.identity()
     if ident_path.exists():
