@@ -170,13 +170,14 @@ def test_decisions_in_turn_see_the_claims_of_teammates_in_contact(small_map):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("size, n", [(64, 2), (222, 3)])
-def test_the_shipped_checkpoint_loads_and_finishes_an_episode(size, n):
-    from tbde.methods.tbde_net import SHIPPED_CHECKPOINT
+@pytest.mark.parametrize("name, size, n", [("tbde_net", 64, 2), ("tbde_net", 222, 3), ("dme_drl", 64, 2),
+                                           ("dme_drl", 222, 4)])
+def test_the_shipped_checkpoints_load_and_finish_an_episode(name, size, n):
+    from tbde.methods import make_method
     from tbde.world import random_map
 
-    assert SHIPPED_CHECKPOINT.is_file()
-    method = PolicyMethod()  # no checkpoint=: the shipped one
+    method = make_method(name)  # no checkpoint=: the shipped one
+    assert method.shipped.is_file()
     lidar = 3.0 if size == 64 else 12.0
     world = ExplorationWorld(random_map(11, size=size), WorldConfig(n_robots=n, sensor_range_m=lidar,
                                                                     max_time_s=60.0))

@@ -205,21 +205,3 @@ def test_a_labelled_dme_drl_checkpoint_runs_as_dme_drl(tmp_path, compose_cfg):
                                     "methods=[nearest_frontier]"))
     assert sweep.methods == ("nearest_frontier", "dme_drl:d", "tbde_net:c")
     assert isinstance(make_method("dme_drl:d", **sweep.method_params["dme_drl:d"]), DMEDRLMethod)
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("size, n", [(64, 2), (222, 4)])
-def test_the_shipped_dme_drl_checkpoint_loads_and_finishes_an_episode(size, n):
-    from tbde.methods import DMEDRLMethod
-    from tbde.methods.dme_drl import SHIPPED_DME_DRL
-    from tbde.methods.episode import run_episode
-    from tbde.world import random_map
-    from tbde.world.config import WorldConfig
-
-    assert SHIPPED_DME_DRL.is_file()
-    method = DMEDRLMethod()  # no checkpoint=: the shipped one
-    lidar = 3.0 if size == 64 else 12.0
-    world = ExplorationWorld(random_map(11, size=size), WorldConfig(n_robots=n, sensor_range_m=lidar,
-                                                                    max_time_s=60.0))
-    m = run_episode(world, method, seed=0)
-    assert (m.completed or m.truncated) and m.decisions > 0

@@ -81,12 +81,6 @@ def env_candidates(cfg: ModelConfig | Mapping) -> int:
     return cfg.candidates if cfg.action_head == "candidates" else 0
 
 
-def env_sectors(cfg: ModelConfig | Mapping) -> int:
-    """How many direction sectors per robot the env must emit for this model (0: none)."""
-    cfg = model_config(cfg)
-    return cfg.sectors if cfg.action_head == "directions" else 0
-
-
 def runs_any_size(actor) -> bool:
     """Whether one copy of an actor's weights runs any team size and map size: the candidate
     policy, or DME-DRL's direction head with shared weights over the CNN encoder (it pools
