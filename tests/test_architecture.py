@@ -9,9 +9,9 @@ import pathlib
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1] / "tbde"
-#: world -> envs -> modules -> objectives -> methods -> training / evaluation -> cli
+#: world -> envs -> modules -> objectives -> methods -> training / evaluation / planner -> physics -> cli
 LAYERS = {"world": 0, "envs": 1, "modules": 2, "objectives": 3, "methods": 4, "training": 5, "evaluation": 5,
-          "cli": 6}
+          "planner": 5, "physics": 6, "cli": 7}
 
 
 def _modules():

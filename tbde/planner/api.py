@@ -1,0 +1,237 @@
+"""`ExplorationPlanner`: the one deployable call of every method: maps and poses in, goals in metres out.
+
+A ROS node wraps it in a few lines (docs/planner.md): convert each robot's ``nav_msgs/OccupancyGrid`` to an
+`OccupancyGrid`, pass the poses and what each robot last heard from its teammates, send each returned goal to
+``move_base``. The physics harness (`tbde.physics`) is its first user. One planner serves one team for one
+episode: it remembers the goals it gave, when, and the frontier cells a robot stood at and could not clear.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from tbde.methods.registry import METHODS, make_method
+from tbde.planner.occupancy import FREE_THRESHOLD, OCCUPIED_THRESHOLD, OccupancyGrid
+from tbde.planner.snapshot import DecisionSnapshot
+from tbde.world.cells import FREE, UNKNOWN
+from tbde.world.config import WorldConfig, need
+from tbde.world.frontiers import frontier_mask, frontier_targets, goal_is_live
+from tbde.world.planning import PathsFrom, Planner, disk_kernel, disk_offsets, traversable_mask
+
+#: How far (in robot radii) the planner looks for a free place to start a path when the robot's own cell is
+#: blocked in its map (a robot hugging a wall stands inside the wall's inflation).
+ESCAPE_RADII = 3.0
+
+
+@dataclass(frozen=True)
+class TeamMessages:
+    """What each robot last heard from each teammate, in metres: ``position`` (n, n, 2) and ``goal`` (n, n, 2)
+    (NaN where never heard / no goal), ``age_s`` (n, n) seconds since (inf: never; 0: in contact now).
+    Row i is robot i's knowledge; its own entry is itself, heard now."""
+
+    position: np.ndarray
+    goal: np.ndarray
+    age_s: np.ndarray
+
+    def __post_init__(self):
+        pos, goal, age = (np.asarray(a, dtype=np.float64) for a in (self.position, self.goal, self.age_s))
+        n = age.shape[0] if age.ndim == 2 else -1
+        need(age.ndim == 2 and age.shape == (n, n), "messages.age_s", "an (n, n) array", age.shape)
+        need(pos.shape == (n, n, 2), "messages.position", f"shape ({n}, {n}, 2)", pos.shape)
+        need(goal.shape == (n, n, 2), "messages.goal", f"shape ({n}, {n}, 2)", goal.shape)
+        need(not np.isnan(age).any() and (age >= 0).all(), "messages.age_s", ">= 0 (inf: never heard)",
+             age[np.isnan(age) | (age < 0)][:3])
+        object.__setattr__(self, "position", pos)
+        object.__setattr__(self, "goal", goal)
+        object.__setattr__(self, "age_s", age)
+
+    @classmethod
+    def in_contact(cls, poses, goals=None) -> TeamMessages:
+        """Everyone hears everyone now (unlimited communication): ``goals`` (n, 2), NaN for none."""
+        poses = np.asarray(poses, dtype=np.float64)[:, :2]
+        n = len(poses)
+        goals = np.full((n, 2), np.nan) if goals is None else np.asarray(goals, dtype=np.float64)
+        return cls(np.broadcast_to(poses, (n, n, 2)).copy(), np.broadcast_to(goals, (n, n, 2)).copy(),
+                   np.zeros((n, n)))
+
+
+class ExplorationPlanner:
+    """``ExplorationPlanner(method, n_robots, ...)``; ``plan(grids, poses, messages, asking)`` -> goals.
+
+    ``method``: any name of `tbde.methods.METHODS` (``tbde_net`` / ``dme_drl`` take ``checkpoint=``, None: the
+    shipped one); ``method_params``: its constructor's keywords. The world parameters the methods read (robot
+    radius, sensor range for information gain, communication range, speed, frontier pipeline and minimum
+    cluster size) are those of the grid world unless given. Cells at or above ``occupied_threshold`` percent
+    are obstacles, at or below ``free_threshold`` free, the rest unknown.
+    """
+
+    def __init__(self, method: str = "nearest_frontier", n_robots: int = 2, *, robot_radius_m: float = 0.15,
+                 sensor_range_m: float = 12.0, comm_range_m: float = 5.0, speed_mps: float = 1.0,
+                 frontier_pipeline: str = "robust", min_frontier_size: int = 10,
+                 occupied_threshold: int = OCCUPIED_THRESHOLD, free_threshold: int = FREE_THRESHOLD,
+                 method_params: dict | None = None):
+        need(isinstance(method, str) and method.split(":", 1)[0] in METHODS, "method",
+             f"one of {sorted(METHODS)}", method)
+        need(0 <= free_threshold < occupied_threshold <= 100, "free_threshold / occupied_threshold",
+             "0 <= free_threshold < occupied_threshold <= 100", (free_threshold, occupied_threshold))
+        self.config = WorldConfig(n_robots=n_robots, sensor_range_m=sensor_range_m, comm_range_m=comm_range_m,
+                                  speed_mps=speed_mps, robot_radius_m=robot_radius_m,
+                                  frontier_pipeline=frontier_pipeline, min_frontier_size=min_frontier_size)
+        self.n = n_robots
+        self.thresholds = (int(occupied_threshold), int(free_threshold))
+        self.method_name = method
+        self.method = make_method(method, **(method_params or {}))
+        self._shape = None
+        self.reset()
+
+    def reset(self) -> None:
+        """A new episode: forget the goals given and the frontier cells found dead."""
+        self.method.reset(self.n)
+        self._goal = np.full(self.n, -1, dtype=np.int64)  # flat cells
+        self._decided_s = np.zeros(self.n)
+        self._dead = None
+        self._checked = False
+
+    # ------------------------------------------------------------------ the call
+    def plan(self, grids: Sequence[OccupancyGrid], poses, messages: TeamMessages | None = None,
+             asking: Sequence[int] | None = None, time_s: float = 0.0
+             ) -> dict[int, tuple[float, float] | None]:
+        """Goals (x, y) in metres for the robots in ``asking`` (default: all); None for a robot that has no
+        reachable frontier left in its map. ``grids``: each robot's map, all in one frame; ``poses`` (n, 2) or
+        (n, 3) metres (yaw unused); ``messages``: None means everyone in contact, with no goals heard."""
+        grids, poses, asking = self._check_inputs(grids, poses, asking)
+        frame = grids[0]
+        if messages is None:
+            messages = TeamMessages.in_contact(poses)
+        need(messages.age_s.shape == (self.n, self.n), "messages", f"arrays for {self.n} robots",
+             messages.age_s.shape)
+        h, w = frame.shape
+        if self._shape is None:
+            self._shape = (h, w)
+            self._planner = Planner((h, w))
+            self._dead = np.zeros((self.n, h, w), dtype=np.uint8)
+            self._res = frame.resolution
+            radius = self.config.robot_radius_m / frame.resolution
+            self._kernel, self._footprint = disk_kernel(radius), disk_offsets(radius)
+        need((h, w) == self._shape, "grids", f"the shape of this episode's first maps {self._shape}", (h, w))
+        if not self._checked:
+            self.method.check_task(self.n, (h, w))
+            self._checked = True
+        cells = np.array([frame.cell_of(p) for p in poses], dtype=np.int64)
+        maps = np.stack([self._known(g, cells[i]) for i, g in enumerate(grids)])
+        heard_cell, heard_goal = self._heard_cells(frame, messages)
+        targets = {}
+        for robot in asking:
+            self._mark_dead_goal(robot, maps[robot], cells[robot], messages.age_s[robot])
+            found = self._targets(maps[robot], cells[robot], robot)
+            if found is not None:
+                targets[robot] = found
+        goals_rc = np.where(self._goal[:, None] >= 0, np.stack(np.divmod(self._goal, w), axis=1), -1)
+        snapshot = DecisionSnapshot(maps, cells, heard_cell, heard_goal, messages.age_s, targets, goals_rc,
+                                    np.maximum(time_s - self._decided_s, 0.0), self.config, frame.resolution,
+                                    time_s)
+        chosen = self.method.goals(snapshot) if targets else {}
+        out: dict[int, tuple[float, float] | None] = {}
+        for robot in asking:
+            if robot in chosen:
+                cell = int(chosen[robot])
+                self._goal[robot], self._decided_s[robot] = cell, time_s
+                out[robot] = frame.centre_of(*divmod(cell, w))
+            else:
+                self._goal[robot] = -1
+                out[robot] = None
+        return out
+
+    def _check_inputs(self, grids, poses, asking):
+        grids = list(grids)
+        need(len(grids) == self.n, "grids", f"one OccupancyGrid per robot ({self.n})", len(grids))
+        for i, g in enumerate(grids):
+            need(isinstance(g, OccupancyGrid), f"grids[{i}]", "an OccupancyGrid", type(g).__name__)
+            need(g.same_frame(grids[0]), f"grids[{i}]", "in the frame of grids[0] (shape, resolution, "
+                 "origin)",
+                 (g.shape, g.resolution, g.origin))
+        poses = np.asarray(poses, dtype=np.float64)
+        need(poses.ndim == 2 and poses.shape[0] == self.n and poses.shape[1] in (2, 3), "poses",
+             f"an ({self.n}, 2) or ({self.n}, 3) array of x, y[, yaw] in metres", poses.shape)
+        need(bool(np.isfinite(poses).all()), "poses", "finite numbers", poses)
+        h, w = grids[0].shape
+        for i, p in enumerate(poses):
+            r, c = grids[0].cell_of(p)
+            need(0 <= r < h and 0 <= c < w, f"poses[{i}]", "inside the map", tuple(p[:2]))
+        asking = list(range(self.n)) if asking is None else [int(a) for a in asking]
+        need(all(0 <= a < self.n for a in asking) and len(set(asking)) == len(asking), "asking",
+             f"distinct robot indices in 0..{self.n - 1}", asking)
+        return grids, poses, sorted(asking)
+
+    # --------------------------------------------------------------- internals
+    def _known(self, grid: OccupancyGrid, cell) -> np.ndarray:
+        """The robot's map in the world's encoding; the disk it stands on counts as free where unknown (a
+        robot knows the floor under it, and its own LiDAR cannot see there)."""
+        known = grid.known_map(*self.thresholds)
+        rr, cc = self._footprint[:, 0] + cell[0], self._footprint[:, 1] + cell[1]
+        inside = (rr >= 0) & (rr < known.shape[0]) & (cc >= 0) & (cc < known.shape[1])
+        rr, cc = rr[inside], cc[inside]
+        unknown = known[rr, cc] == UNKNOWN
+        known[rr[unknown], cc[unknown]] = FREE
+        return known
+
+    def _source(self, traversable: np.ndarray, cell) -> int:
+        """The robot's cell, or the nearest traversable cell within ESCAPE_RADII radii when it stands in the
+        inflation of an obstacle (it can drive out of it); the robot's cell if there is none."""
+        h, w = traversable.shape
+        r, c = int(cell[0]), int(cell[1])
+        if traversable[r, c]:
+            return r * w + c
+        reach = max(1, int(math.ceil(ESCAPE_RADII * self.config.robot_radius_m / self._res)))
+        r0, r1, c0, c1 = max(r - reach, 0), min(r + reach + 1, h), max(c - reach, 0), min(c + reach + 1, w)
+        rr, cc = np.nonzero(traversable[r0:r1, c0:c1])
+        if rr.size == 0:
+            return r * w + c
+        d2 = (rr + r0 - r) ** 2 + (cc + c0 - c) ** 2
+        k = int(np.lexsort(((rr + r0) * w + cc + c0, d2))[0])
+        return int((rr[k] + r0) * w + cc[k] + c0)
+
+    def _targets(self, known: np.ndarray, cell, robot: int):
+        trav = traversable_mask(known, self._kernel)
+        paths = PathsFrom(self._planner, trav, self._source(trav, cell))
+        found = frontier_targets(known, paths.reachable, self.config.frontier_pipeline,
+                                 self.config.min_frontier_size, self._dead[robot], paths)
+        return found if len(found) else None
+
+    def _mark_dead_goal(self, robot: int, known: np.ndarray, cell, age_s: np.ndarray) -> None:
+        """As the grid world does: a robot asking again on the cell of its goal whose frontier is still there
+        cannot clear it from here; its frontier cells are dead for it and the teammates in contact."""
+        goal = int(self._goal[robot])
+        h, w = known.shape
+        if goal < 0 or goal != int(cell[0]) * w + int(cell[1]) or self.config.frontier_pipeline != "robust":
+            return
+        if not goal_is_live(known, self._dead[robot], goal):
+            return
+        r, c = divmod(goal, w)
+        r0, r1, c0, c1 = max(r - 2, 0), min(r + 3, h), max(c - 2, 0), min(c + 3, w)
+        block = frontier_mask(known[r0:r1, c0:c1], "robust", self._dead[robot][r0:r1, c0:c1])
+        rr, cc = np.nonzero(block)
+        for j in np.flatnonzero(age_s == 0.0):
+            self._dead[j][rr + r0, cc + c0] = 1
+
+    def _heard_cells(self, frame: OccupancyGrid, messages: TeamMessages):
+        h, w = frame.shape
+
+        def to_cells(xy):
+            out = np.full(xy.shape[:2] + (2,), -1, dtype=np.int64)
+            ok = np.isfinite(xy).all(axis=-1)
+            ix = np.floor((xy[..., 0] - frame.origin[0]) / frame.resolution)
+            iy = np.floor((xy[..., 1] - frame.origin[1]) / frame.resolution)
+            rows, cols = h - 1 - iy, ix
+            ok &= (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
+            out[ok, 0], out[ok, 1] = rows[ok].astype(np.int64), cols[ok].astype(np.int64)
+            return out
+
+        cell = to_cells(messages.position)
+        cell[~np.isfinite(messages.age_s)] = -1
+        return cell, to_cells(messages.goal)
+
