@@ -1,7 +1,9 @@
 """`tbde-explore`: one exploration episode with any method (Hydra entry point, ``configs/explore.yaml``).
 
 Prints the episode's metrics as JSON and writes, under ``out``, the final map with every
-robot's path (final_map.png), the metrics (metrics.json) and the progress curve (progress.csv).
+robot's path (final_map.png), the metrics (metrics.json) and the progress curve (progress.csv);
+with ``video=<path>.gif`` (or ``.mp4``) also an animation of the episode (`render.render_frame`
+at every decision and at the end, on a uniform time axis of at most VIDEO_MAX_FRAMES frames).
 """
 
 from __future__ import annotations
@@ -18,11 +20,15 @@ from omegaconf import DictConfig, OmegaConf
 
 from tbde.cli.configs import CONFIG_DIR
 from tbde.evaluation.config import ExploreConfig
-from tbde.evaluation.render import render_episode, save_png
+from tbde.evaluation.render import render_episode, render_frame, save_png
+from tbde.evaluation.video import FrameRecorder, check_video_path, write_video
 from tbde.methods import make_method
 from tbde.methods.config import method_params
 from tbde.methods.episode import run_episode
 from tbde.world import ExplorationWorld, load_map, random_map
+
+#: the most frames of a video; a longer episode plays faster than real time (by a power of two)
+VIDEO_MAX_FRAMES = 200
 
 
 def explore(cfg: ExploreConfig) -> dict:
@@ -36,17 +42,32 @@ def explore(cfg: ExploreConfig) -> dict:
                                                                  else {"resolution": cfg.resolution})))
     method.check_task(cfg.env.n_robots, grid.shape)
     world = ExplorationWorld(grid, cfg.env, seed=cfg.seed)
+    video = check_video_path(cfg.video) if cfg.video else None
+    recorder = FrameRecorder(1.0 / cfg.video_fps, VIDEO_MAX_FRAMES)
+    render_s = 0.0
+
+    def record(w: ExplorationWorld, goals) -> None:
+        nonlocal render_s
+        t = time.perf_counter()
+        recorder.add(w.time_s, render_frame(w, goals))
+        render_s += time.perf_counter() - t
+
     t0 = time.perf_counter()
-    metrics = run_episode(world, method)
-    wall = time.perf_counter() - t0
+    metrics = run_episode(world, method, on_step=record if video else None)
+    wall = time.perf_counter() - t0 - render_s  # the episode's time, without drawing its frames
     out = pathlib.Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
     save_png(render_episode(world), out / "final_map.png")
+    if video:
+        frames = recorder.frames()
+        write_video(frames + [frames[-1]] * cfg.video_fps, video, cfg.video_fps)  # end on a 1 s hold
     c = cfg.env
     summary = {"map": grid.name, "method": name, "robots": c.n_robots,
                "comm_range_m": None if math.isinf(c.comm_range_m) else c.comm_range_m,
                "sensor_range_m": c.sensor_range_m, "pipeline": c.frontier_pipeline,
                **metrics.summary(), "wall_s": round(wall, 3)}
+    if video:
+        summary["video"] = str(video)
     (out / "metrics.json").write_text(json.dumps(summary, indent=2) + "\n")
     np.savetxt(out / "progress.csv", np.stack([metrics.progress_t, metrics.progress_coverage], axis=1),
                delimiter=",", header="time_s,explored_fraction", comments="", fmt="%.4f")
@@ -61,7 +82,8 @@ def main(cfg: DictConfig) -> None:
         print(f"tbde-explore: {err}", file=sys.stderr)
         sys.exit(2)
     print(json.dumps(summary))
-    print(f"wrote {cfg.out}/final_map.png, metrics.json, progress.csv", file=sys.stderr)
+    extra = f" and {summary['video']}" if "video" in summary else ""
+    print(f"wrote {cfg.out}/final_map.png, metrics.json, progress.csv{extra}", file=sys.stderr)
 
 
 if __name__ == "__main__":

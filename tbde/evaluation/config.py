@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+from tbde.evaluation.video import check_video_path
 from tbde.world.config import WorldConfig, need
 
 
@@ -73,8 +74,14 @@ class ExploreConfig:
     seed: int = 0  # seed of the start positions
     checkpoint: str | None = None  # shortcut for method tbde_net's checkpoint
     out: str = "runs/explore"
+    video: str | None = None  # an animation of the episode: a .gif, or a .mp4 (pip install "tbde[video]")
+    video_fps: int = 10  # frames per second of the video (200 frames at most: sped up if needed)
     env: WorldConfig = field(default_factory=WorldConfig)
 
     def __post_init__(self):
         need(self.map_size >= 16, "map_size", ">= 16", self.map_size)
         need(self.resolution is None or self.resolution > 0, "resolution", "> 0 or null", self.resolution)
+        if self.video is not None:
+            check_video_path(self.video, "video")
+        need(not isinstance(self.video_fps, bool) and isinstance(self.video_fps, int)
+             and 1 <= self.video_fps <= 50, "video_fps", "an int in [1, 50]", self.video_fps)

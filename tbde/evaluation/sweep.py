@@ -25,6 +25,7 @@ from tqdm import tqdm
 
 from tbde.methods.episode import run_episode
 from tbde.world.config import WorldConfig
+from tbde.world.floor_plans import office_map
 from tbde.world.map_files import load_map
 from tbde.world.maps import GridMap, MapError, random_map
 from tbde.world.world import ExplorationWorld, PlacementError
@@ -56,9 +57,9 @@ class SweepError(ValueError):
 
 @dataclass(frozen=True)
 class MapSource:
-    """Random maps by seed (paper 5.1), or every map file in a folder."""
+    """Random maps by seed (paper 5.1), generated office floor plans by seed, or the map files of a folder."""
 
-    kind: str  # "random" | "folder"
+    kind: str  # "random" | "office" | "folder"
     ids: tuple[str, ...]  # map ids: str(seed) or file names
     folder: str | None = None
     size: int = 222
@@ -71,6 +72,8 @@ class MapSource:
 def _load_map(kind: str, folder: str | None, size: int, map_id: str) -> GridMap:
     if kind == "random":
         return random_map(int(map_id), size=size)
+    if kind == "office":
+        return office_map(int(map_id))
     return load_map(pathlib.Path(folder) / map_id)
 
 
@@ -78,6 +81,13 @@ def random_maps(n_maps: int, first_seed: int, size: int = 222) -> MapSource:
     if n_maps < 1:
         raise SweepError(f"n_maps must be >= 1, got {n_maps}")
     return MapSource("random", tuple(str(first_seed + i) for i in range(n_maps)), size=size)
+
+
+def office_maps(n_maps: int, first_seed: int) -> MapSource:
+    """Generated office floor plans (`tbde.world.floor_plans`), 22.2 m x 22.2 m."""
+    if n_maps < 1:
+        raise SweepError(f"n_maps must be >= 1, got {n_maps}")
+    return MapSource("office", tuple(str(first_seed + i) for i in range(n_maps)))
 
 
 def folder_maps(folder: str | os.PathLike) -> MapSource:

@@ -20,7 +20,14 @@ from tbde.planner.snapshot import DecisionSnapshot
 from tbde.world.cells import FREE, UNKNOWN
 from tbde.world.config import WorldConfig, need
 from tbde.world.frontiers import frontier_mask, frontier_targets, goal_is_live
-from tbde.world.planning import PathsFrom, Planner, disk_kernel, disk_offsets, traversable_mask
+from tbde.world.planning import (
+    PathsFrom,
+    Planner,
+    disk_kernel,
+    disk_offsets,
+    nearest_traversable,
+    traversable_mask,
+)
 
 #: How far (in robot radii) the planner looks for a free place to start a path when the robot's own cell is
 #: blocked in its map (a robot hugging a wall stands inside the wall's inflation).
@@ -180,20 +187,8 @@ class ExplorationPlanner:
         return known
 
     def _source(self, traversable: np.ndarray, cell) -> int:
-        """The robot's cell, or the nearest traversable cell within ESCAPE_RADII radii when it stands in the
-        inflation of an obstacle (it can drive out of it); the robot's cell if there is none."""
-        h, w = traversable.shape
-        r, c = int(cell[0]), int(cell[1])
-        if traversable[r, c]:
-            return r * w + c
         reach = max(1, int(math.ceil(ESCAPE_RADII * self.config.robot_radius_m / self._res)))
-        r0, r1, c0, c1 = max(r - reach, 0), min(r + reach + 1, h), max(c - reach, 0), min(c + reach + 1, w)
-        rr, cc = np.nonzero(traversable[r0:r1, c0:c1])
-        if rr.size == 0:
-            return r * w + c
-        d2 = (rr + r0 - r) ** 2 + (cc + c0 - c) ** 2
-        k = int(np.lexsort(((rr + r0) * w + cc + c0, d2))[0])
-        return int((rr[k] + r0) * w + cc[k] + c0)
+        return nearest_traversable(traversable, cell, reach)
 
     def _targets(self, known: np.ndarray, cell, robot: int):
         trav = traversable_mask(known, self._kernel)

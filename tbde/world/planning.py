@@ -260,3 +260,21 @@ class PathsFrom:
         out = np.empty(self._parent.size, dtype=np.int64)
         n = trace_path(self._parent, cell, out)
         return out[:n].copy()
+
+
+def nearest_traversable(traversable: np.ndarray, cell, reach_cells: int) -> int:
+    """Flat index of `cell` (row, col) if traversable, else of the nearest traversable cell within
+    `reach_cells` (ties: lowest index), else of `cell` itself. A real robot hugging a wall stands inside
+    the wall's inflation; its path starts where it can drive out to."""
+    h, w = traversable.shape
+    r, c = int(cell[0]), int(cell[1])
+    if traversable[r, c]:
+        return r * w + c
+    r0, r1, c0, c1 = max(r - reach_cells, 0), min(r + reach_cells + 1, h), max(c - reach_cells, 0), \
+        min(c + reach_cells + 1, w)
+    rr, cc = np.nonzero(traversable[r0:r1, c0:c1])
+    if rr.size == 0:
+        return r * w + c
+    rr, cc = rr + r0, cc + c0
+    k = int(np.lexsort((rr * w + cc, (rr - r) ** 2 + (cc - c) ** 2))[0])
+    return int(rr[k] * w + cc[k])

@@ -1,0 +1,104 @@
+"""A physics episode's settings (`SimConfig`), its measures (`PhysicsMetrics`) and the planner it deploys."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from tbde.physics.config import PhysicsConfig
+from tbde.physics.control import ControlConfig
+from tbde.planner import ExplorationPlanner
+from tbde.world.config import PAPER_AREA_M2, PAPER_TIME_CAP_S, need
+
+OUTCOMES = ("completed", "exhausted", "truncated")
+
+
+@dataclass
+class SimConfig:
+    """The physics episode: engine and robot (`physics`), controller, team communication, episode rules."""
+
+    physics: PhysicsConfig = field(default_factory=PhysicsConfig)
+    control: ControlConfig = field(default_factory=ControlConfig)
+    comm_range_m: float = 5.0  # math.inf: always in contact
+    comm_rate_hz: float = 2.0
+    # Paths are planned on the robot's map inflated by its radius plus this margin (tracking error, noise).
+    safety_margin_m: float = 0.1
+    replan_s: float = 1.0  # replan the path to the goal this often (the map changes under it)
+    retry_s: float = 1.0  # a robot left without a goal asks again this often
+    max_stuck_per_goal: int = 3  # then the goal is given up and the robot asks for another
+    completion_coverage: float = 0.99  # of the true free space reachable from the starts
+    # None: twice the grid world's cap (300 s for the paper's 22.2 m maps, scaled with area).
+    max_time_s: float | None = None
+    odometry_noise: float = 0.0  # 0: poses from the simulator; else drift std (m per m, rad per rad)
+    seed_offset: int = 0
+
+    def __post_init__(self):
+        if isinstance(self.physics, dict):
+            self.physics = PhysicsConfig.from_dict(self.physics) if hasattr(PhysicsConfig, "from_dict") \
+                else PhysicsConfig(**self.physics)
+        if isinstance(self.control, dict):
+            self.control = ControlConfig(**self.control)
+        need(isinstance(self.comm_range_m, int | float) and self.comm_range_m >= 0, "comm_range_m",
+             ">= 0 (inf: unlimited)", self.comm_range_m)
+        for name in ("comm_rate_hz", "replan_s", "retry_s"):
+            value = getattr(self, name)
+            need(isinstance(value, int | float) and 0 < value < math.inf, name, "a finite number > 0", value)
+        need(0 <= self.safety_margin_m < 1, "safety_margin_m", "in [0, 1) m", self.safety_margin_m)
+        need(isinstance(self.max_stuck_per_goal, int) and self.max_stuck_per_goal >= 1, "max_stuck_per_goal",
+             "an integer >= 1", self.max_stuck_per_goal)
+        need(0 < self.completion_coverage <= 1, "completion_coverage", "in (0, 1]", self.completion_coverage)
+        need(self.max_time_s is None or self.max_time_s > 0, "max_time_s", "> 0 or None", self.max_time_s)
+        need(0 <= self.odometry_noise < 1, "odometry_noise", "in [0, 1)", self.odometry_noise)
+        steps = 1.0 / (self.control.rate_hz * self.physics.timestep_s)
+        need(abs(steps - round(steps)) < 1e-6 and round(steps) >= 1, "control.rate_hz",
+             f"a rate whose period is a whole number of physics steps ({self.physics.timestep_s} s)",
+             self.control.rate_hz)
+
+    @property
+    def planning_radius_m(self) -> float:
+        return self.physics.robot.radius_m + self.safety_margin_m
+
+    def time_cap_s(self, area_m2: float) -> float:
+        if self.max_time_s is not None:
+            return self.max_time_s
+        return 2 * PAPER_TIME_CAP_S * area_m2 / PAPER_AREA_M2
+
+
+@dataclass
+class PhysicsMetrics:
+    outcome: str  # completed / exhausted (no frontier left below the completion rule) / truncated
+    time_s: float
+    distance_m: float
+    coverage: float  # the team's known free cells that are truly free / the true reachable free cells
+    map_agreement: float  # the worst robot's share of known cells that match the ground truth
+    wall_collisions: int  # contact onsets of a robot body with a wall
+    robot_collisions: int  # ... with another robot
+    stuck_events: int
+    decisions: int
+    wall_s: float
+    trajectories: list = field(repr=False, default_factory=list)  # per robot (T, 2) x, y
+    goals: list = field(repr=False, default_factory=list)  # (time_s, robot, x, y) of every goal given
+
+    @property
+    def completed(self) -> bool:
+        return self.outcome == "completed"
+
+    def summary(self) -> dict:
+        return {"outcome": self.outcome, "time_s": round(self.time_s, 3),
+                "distance_m": round(self.distance_m, 3),
+                "coverage": round(self.coverage, 5), "map_agreement": round(self.map_agreement, 5),
+                "wall_collisions": self.wall_collisions, "robot_collisions": self.robot_collisions,
+                "stuck_events": self.stuck_events, "decisions": self.decisions,
+                "wall_s": round(self.wall_s, 3),
+                "real_time_factor": round(self.time_s / max(self.wall_s, 1e-9), 2)}
+
+
+def physics_planner(method: str, n_robots: int, config: SimConfig, method_params: dict | None = None,
+                    **planner_params) -> ExplorationPlanner:
+    """The planner as the harness deploys it: the robot's planning radius, its LiDAR range, the team's
+    communication range, and thresholds that read the log-odds maps' own known / unknown split."""
+    phys = config.physics
+    return ExplorationPlanner(method, n_robots, robot_radius_m=config.planning_radius_m,
+                              sensor_range_m=phys.lidar.range_m, comm_range_m=config.comm_range_m,
+                              speed_mps=phys.robot.max_speed_mps, free_threshold=50, occupied_threshold=51,
+                              method_params=method_params, **planner_params)

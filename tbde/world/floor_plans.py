@@ -1,0 +1,82 @@
+"""Generated floor plans unlike the paper's random obstacles: offices (rooms off corridors), corridor mazes.
+
+Used for the generalisation tests (``tbde-sim maps=office``, ``bench/make_map_sets.py``). Both are 222 x 222
+cells at 0.1 m (22.2 m, the paper's test area), closed by an outer wall.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tbde.world.maps import GridMap
+
+SIZE = 222
+
+
+def _walls(occ: np.ndarray) -> np.ndarray:
+    occ[0, :] = occ[-1, :] = occ[:, 0] = occ[:, -1] = True
+    return occ
+
+
+def office_plan(rng: np.random.Generator) -> np.ndarray:
+    """Rooms on both sides of one or two corridors (walls 1.4 m apart), a 0.8 m door into each room."""
+    occ = np.zeros((SIZE, SIZE), dtype=bool)
+    centres = sorted(int(r) for r in rng.choice(np.arange(50, 172, 10), size=int(rng.integers(1, 3)),
+                                                 replace=False))
+    if len(centres) == 2 and centres[1] - centres[0] < 50:
+        centres = centres[:1]
+    for r in centres:  # corridor walls 1.4 m apart
+        occ[r - 7, :] = occ[r + 7, :] = True
+    edges = [0, *[x for r in centres for x in (r - 7, r + 7)], SIZE - 1]
+    for a, b in zip(edges[0::2], edges[1::2], strict=True):  # the room bands between the corridors
+        xs, x = [0], 0
+        while True:
+            x += int(rng.integers(30, 60))
+            if x >= SIZE - 25:
+                break
+            occ[a:b + 1, x] = True  # a wall between two rooms
+            xs.append(x)
+        xs.append(SIZE - 1)
+        for wall in (a, b):
+            if 0 < wall < SIZE - 1:  # a corridor wall: one 0.8 m door into each room
+                for x0, x1 in zip(xs[:-1], xs[1:], strict=True):
+                    d = int(rng.integers(x0 + 3, x1 - 10))
+                    occ[wall, d:d + 8] = False
+    return _walls(occ)
+
+
+def corridor_plan(rng: np.random.Generator) -> np.ndarray:
+    """A maze of 1.2 m corridors: a random spanning tree over 9 x 9 cells of 2.4 m."""
+    cell, n = 24, SIZE // 24  # 9 x 9 maze cells of 2.4 m; corridors 1.2 m wide
+    occ = np.ones((SIZE, SIZE), dtype=bool)
+    seen = np.zeros((n, n), dtype=bool)
+    stack = [(0, 0)]
+    seen[0, 0] = True
+
+    def carve(r0, c0, r1, c1):
+        occ[r0:r1, c0:c1] = False
+
+    while stack:
+        r, c = stack[-1]
+        carve(r * cell + 6, c * cell + 6, r * cell + 18, c * cell + 18)
+        nxt = [(r + dr, c + dc) for dr, dc in ((0, 1), (1, 0), (0, -1), (-1, 0))
+               if 0 <= r + dr < n and 0 <= c + dc < n and not seen[r + dr, c + dc]]
+        if not nxt:
+            stack.pop()
+            continue
+        r2, c2 = nxt[int(rng.integers(len(nxt)))]
+        seen[r2, c2] = True
+        carve(min(r, r2) * cell + 6, min(c, c2) * cell + 6, max(r, r2) * cell + 18, max(c, c2) * cell + 18)
+        stack.append((r2, c2))
+    return _walls(occ)
+
+
+
+
+def office_map(seed: int) -> GridMap:
+    """The office floor plan of ``seed`` as a map (0.1 m cells)."""
+    return GridMap(office_plan(np.random.default_rng(seed)), 0.1, name=f"office-{seed}")
+
+
+def corridor_map(seed: int) -> GridMap:
+    return GridMap(corridor_plan(np.random.default_rng(seed)), 0.1, name=f"corridors-{seed}")
