@@ -62,11 +62,26 @@ class PhysicsEpisode:
         self._escape = max(1, int(math.ceil(3 * config.planning_radius_m / res)))
         self._substeps = int(round(1.0 / (config.control.rate_hz * phys.timestep_s)))
         self._truth_free = ~grid.occupied
+        self._check_fit(starts)
         _, labels = cv2.connectedComponents(self._truth_free.view(np.uint8), connectivity=4)
         self._reachable = np.isin(labels, np.unique(labels[starts[:, 0], starts[:, 1]]))
         self._n_reachable = int(self._reachable.sum())
         self.max_time_s = config.time_cap_s(self.h * self.w * res * res)
         self._reset_state()
+
+    def _check_fit(self, starts: np.ndarray) -> None:
+        """The robot (with its planning margin) must fit somewhere, and near every start."""
+        truth = np.where(self._truth_free, FREE, OBSTACLE).astype(np.uint8)
+        trav = traversable_mask(truth, self._kernel)
+        radius = self.config.physics.robot.radius_m
+        need(bool(trav.any()), "physics.robot.radius_m",
+             f"small enough to fit the map's free space with safety_margin_m={self.config.safety_margin_m} "
+             f"(no place on map {self.grid.name!r} is that far from every wall)", radius)
+        for i, (r, c) in enumerate(starts):
+            cell = nearest_traversable(trav, (r, c), self._escape)
+            need(bool(trav.flat[cell]), "physics.robot.radius_m",
+                 f"small enough for robot {i} to fit at its start {(int(r), int(c))} on map "
+                 f"{self.grid.name!r}", radius)
 
     def _reset_state(self) -> None:
         n = self.n
