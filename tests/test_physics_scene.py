@@ -283,7 +283,7 @@ def test_robot_drives_straight_turns_in_place_and_accelerates_within_its_torque(
     x, y, yaw = index.robot_poses(data)[0] - start
     assert x > 0.5 and abs(y) < 0.005 and abs(yaw) < 0.005
     accel = np.convolve(np.diff(speeds) / model.opt.timestep, np.ones(4) / 4, mode="valid")
-    limit = 2 * robot.wheel_torque_nm / (robot.wheel_radius_m * robot.mass_kg)
+    limit = 2 * robot.torque_limit_nm / (robot.wheel_radius_m * robot.mass_kg)
     print(f"peak acceleration {accel.max():.3f} m/s^2 (torque limit allows {limit:.3f})")
     assert 0.8 * limit < accel.max() <= 1.02 * limit
     assert speeds[19] < 0.3 and speeds[-1] == pytest.approx(robot.max_speed_mps, rel=0.01)  # ramps, no jump
@@ -328,5 +328,5 @@ def test_bad_maps_and_configs_fail_early_naming_the_field():
         _scene(_room(), [(1.0, 1.0)])
     with pytest.raises(ValueError, match="pose"):
         LogOddsMap((10, 10), 0.1, MappingConfig()).integrate((5.0, 0.5, 0.0), [0.0], [1.0], 2.0)
-    assert PhysicsConfig.from_dict({"robot": {"mass_kg": 4.0}}).robot.wheel_torque_nm == pytest.approx(
+    assert PhysicsConfig.from_dict({"robot": {"mass_kg": 4.0}}).robot.torque_limit_nm == pytest.approx(
         1.5 * 4.0 * 1.5 * 0.035 / 2)

@@ -1,4 +1,4 @@
-"""Every schema registered in Hydra's ConfigStore: the roots of the three commands and the groups.
+"""Every schema registered in Hydra's ConfigStore: the roots of the four commands and the groups.
 
 ``configs/*.yaml`` hold only the defaults lists, presets and named protocols; every other default
 is a dataclass field (``tbde-train --cfg job`` prints the composed config).
@@ -14,6 +14,7 @@ from tbde.evaluation.config import EvalConfig, ExploreConfig, ProtocolConfig
 from tbde.methods.config import METHODS, method_schema
 from tbde.modules.config import ModelConfig
 from tbde.objectives.config import AlgoConfig, MADDPGConfig, PPOConfig
+from tbde.physics.run_config import SimRunConfig
 from tbde.training.config import CollectorConfig, LoggerConfig, TrainConfig, TrainerConfig
 from tbde.world.config import WorldConfig
 
@@ -26,6 +27,7 @@ def register() -> None:
     cs.store(name="train_schema", node=TrainConfig(algo=AlgoConfig()))
     cs.store(name="eval_schema", node=EvalConfig)
     cs.store(name="explore_schema", node=ExploreConfig)
+    cs.store(name="sim_schema", node=SimRunConfig)
     cs.store(group="env", name="default", node=WorldConfig)
     cs.store(group="model", name="tbde", node=ModelConfig)
     cs.store(group="algo", name="maddpg", node=MADDPGConfig)

@@ -281,7 +281,7 @@ def read_rows(path: pathlib.Path, columns: list[str]) -> list[dict]:
     return [r for r in rows if all(r.get(c) not in (None, "") for c in columns)]
 
 
-def _write_rows(path: pathlib.Path, columns: list[str], rows: Iterable[dict], mode: str) -> None:
+def write_rows(path: pathlib.Path, columns: list[str], rows: Iterable[dict], mode: str) -> None:
     new = mode == "w" or not path.exists() or path.stat().st_size == 0
     with path.open(mode, newline="") as f:
         writer = csv.DictWriter(f, fieldnames=columns)
@@ -290,7 +290,7 @@ def _write_rows(path: pathlib.Path, columns: list[str], rows: Iterable[dict], mo
         writer.writerows(rows)
 
 
-def _one_thread_per_worker() -> None:
+def one_thread_per_worker() -> None:
     """Each worker process runs one episode at a time: a learned policy gets one torch thread, so the
     workers do not oversubscribe the cores (set in the worker, never in the caller's process)."""
     import torch
@@ -298,7 +298,7 @@ def _one_thread_per_worker() -> None:
     torch.set_num_threads(1)
 
 
-def _lock(out: pathlib.Path) -> pathlib.Path:
+def claim_folder(out: pathlib.Path, command: str = "tbde-eval") -> pathlib.Path:
     """Claim ``out`` for this process (``out/.lock`` holds its pid): two sweeps appending to one
     results.csv would duplicate rows. A lock left by a process that is gone (killed) is taken over."""
     lock = out / ".lock"
@@ -309,7 +309,7 @@ def _lock(out: pathlib.Path) -> pathlib.Path:
             text = lock.read_text().strip()
             pid = int(text) if text.isdigit() else None
             if pid is not None and pid != os.getpid() and _alive(pid):
-                raise SweepError(f"{out} is being written by another tbde-eval (pid {pid}); wait for it "
+                raise SweepError(f"{out} is being written by another {command} (pid {pid}); wait for it "
                                  f"or use another out= folder") from None
             lock.unlink(missing_ok=True)  # stale: its process is gone
             continue
@@ -335,7 +335,7 @@ def run_sweep(sweep: Sweep, out: str | os.PathLike, workers: int = 1, progress: 
     out = pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
     sweep.check()
-    lock = _lock(out)
+    lock = claim_folder(out)
     try:
         return _run_locked(sweep, out, workers, progress)
     finally:
@@ -357,8 +357,8 @@ def _run_locked(sweep: Sweep, out: pathlib.Path, workers: int, progress: bool) -
     done_rows = read_rows(results_path, RESULT_COLUMNS)
     done = {_row_key(r) for r in done_rows}
     # Rewrite both files clean: drop a cut-short line and curves of episodes without a result.
-    _write_rows(results_path, RESULT_COLUMNS, done_rows, "w")
-    _write_rows(
+    write_rows(results_path, RESULT_COLUMNS, done_rows, "w")
+    write_rows(
         curves_path,
         CURVE_COLUMNS,
         [r for r in read_rows(curves_path, CURVE_COLUMNS) if _row_key(r) in done],
@@ -376,8 +376,8 @@ def _run_locked(sweep: Sweep, out: pathlib.Path, workers: int, progress: bool) -
     )
 
     def record(row: dict, curve: list[dict]) -> None:
-        _write_rows(curves_path, CURVE_COLUMNS, curve, "a")  # the curve first: a result implies its curve
-        _write_rows(results_path, RESULT_COLUMNS, [row], "a")
+        write_rows(curves_path, CURVE_COLUMNS, curve, "a")  # the curve first: a result implies its curve
+        write_rows(results_path, RESULT_COLUMNS, [row], "a")
         done_rows.append(row)
         bar.set_postfix(method=row["method"], n=row["team_size"], refresh=False)
         bar.update()
@@ -387,7 +387,7 @@ def _run_locked(sweep: Sweep, out: pathlib.Path, workers: int, progress: bool) -
             for task in todo:
                 record(*run_task(sweep, task))
         else:
-            with ProcessPoolExecutor(max_workers=workers, initializer=_one_thread_per_worker) as pool:
+            with ProcessPoolExecutor(max_workers=workers, initializer=one_thread_per_worker) as pool:
                 futures = [pool.submit(run_task, sweep, t) for t in todo]
                 for future in as_completed(futures):
                     record(*future.result())

@@ -68,11 +68,18 @@ class RobotConfig:
              "<= (clearance + height_m) / 2 (wheels do not stick out of the chassis top)",
              self.wheel_radius_m)
         needed = self.mass_kg * self.max_accel_mps2 * self.wheel_radius_m / 2
-        if self.wheel_torque_nm is None:
-            self.wheel_torque_nm = 1.5 * needed
-        need(_is_real(self.wheel_torque_nm) and needed <= self.wheel_torque_nm < math.inf,
-             "robot.wheel_torque_nm", f"finite and >= {needed:.4g} (what max_accel_mps2 needs)",
+        # None stays None (a config printed or changed later still follows mass and acceleration).
+        need(self.wheel_torque_nm is None or (_is_real(self.wheel_torque_nm)
+                                              and needed <= self.wheel_torque_nm < math.inf),
+             "robot.wheel_torque_nm", f"null or finite and >= {needed:.4g} (what max_accel_mps2 needs)",
              self.wheel_torque_nm)
+
+    @property
+    def torque_limit_nm(self) -> float:
+        """Each wheel motor's torque limit: ``wheel_torque_nm``, or 1.5 x what ``max_accel_mps2`` needs."""
+        if self.wheel_torque_nm is not None:
+            return float(self.wheel_torque_nm)
+        return 1.5 * self.mass_kg * self.max_accel_mps2 * self.wheel_radius_m / 2
 
     @property
     def max_wheel_speed_rps(self) -> float:

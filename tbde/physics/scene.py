@@ -195,10 +195,10 @@ def build_scene(grid: GridMap, n_robots: int, robot: RobotConfig,
     robots = "".join(_robot_xml(i, robot, park[i]) for i in range(n_robots))
     # Velocity servo gain: the torque saturates at 5 % of the top wheel speed in error, so the torque
     # limit (not the gain) sets the acceleration; implicitfast keeps this stiff servo stable.
-    kv = robot.wheel_torque_nm / (0.05 * robot.max_wheel_speed_rps)
+    kv = robot.torque_limit_nm / (0.05 * robot.max_wheel_speed_rps)
     ctrl = 1.2 * robot.max_wheel_speed_rps
     servo = (f'kv="{_f(kv)}" ctrlrange="{_f(-ctrl)} {_f(ctrl)}" '
-             f'forcerange="{_f(-robot.wheel_torque_nm)} {_f(robot.wheel_torque_nm)}"')
+             f'forcerange="{_f(-robot.torque_limit_nm)} {_f(robot.torque_limit_nm)}"')
     actuators = "".join(
         f'\n    <velocity name="robot{i}_{side}" joint="robot{i}_{side}" {servo}/>'
         for i in range(n_robots) for side in ("left", "right"))

@@ -102,3 +102,4 @@ def physics_planner(method: str, n_robots: int, config: SimConfig, method_params
                               sensor_range_m=phys.lidar.range_m, comm_range_m=config.comm_range_m,
                               speed_mps=phys.robot.max_speed_mps, free_threshold=50, occupied_threshold=51,
                               method_params=method_params, **planner_params)
+

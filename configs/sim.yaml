@@ -1,0 +1,16 @@
+# tbde-sim: the learned planner in a physics simulator (paper section 6.2, Table 3, Figure 10).
+# Schema: tbde.physics.sim_config.SimRunConfig (the physics: sim.physics.robot / lidar / mapping, sim.control).
+#   tbde-sim                                   offices, teams 2,3,4, NF vs TBDE-Net vs NBV, 10 maps (~5 min)
+#   tbde-sim maps=/path/to/floorplans          every image / ROS yaml in a folder
+#   tbde-sim maps=random n_maps=20 runs=2      the paper's random maps
+#   tbde-sim sim.physics.robot.max_speed_mps=0.5 sim.comm_range_m=8 sim.odometry_noise=0.02
+#   tbde-sim checkpoint=runs/train/<run>/checkpoints/best.pt video=episode.mp4   (.mp4: pip install "tbde[video]")
+defaults:
+  - sim_schema
+  - _self_
+
+hydra:
+  run:
+    dir: runs/sim/${now:%Y-%m-%d_%H-%M-%S}
+  job:
+    chdir: false

@@ -1,0 +1,71 @@
+"""`tbde-sim`: the Table 3 protocol in MuJoCo (paper section 6.2); methods x team sizes x maps x runs.
+
+Outputs in the run folder: results.csv (one physics and one grid-world row per episode, same maps and starts),
+table3.md (time, distance, coverage, collisions, stuck events with intervals; each method's time ratio to the
+baseline in physics and in the grid world, and their gap), fig10.png (paths per team size) and episode.gif.
+Running again with the same out= resumes an interrupted sweep.
+"""
+
+from __future__ import annotations
+
+import pathlib
+import sys
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, OmegaConf
+
+from tbde.cli.configs import CONFIG_DIR
+from tbde.evaluation.sweep import SweepError, folder_maps, office_maps, random_maps, read_rows
+from tbde.evaluation.video import check_video_path
+from tbde.physics.protocol import COLUMNS, SimSweep, run_sim_sweep
+from tbde.physics.report import episode_video, figure10, table3_markdown
+from tbde.physics.run_config import SimRunConfig
+
+
+def build_sweep(cfg: SimRunConfig) -> SimSweep:
+    if cfg.maps == "office":
+        maps = office_maps(cfg.n_maps, cfg.map_seed)
+    elif cfg.maps == "random":
+        maps = random_maps(cfg.n_maps, cfg.map_seed)
+    else:
+        maps = folder_maps(cfg.maps)
+    params = {"tbde_net": {"checkpoint": cfg.checkpoint}} if cfg.checkpoint else {}
+    return SimSweep(
+        methods=tuple(cfg.methods),
+        team_sizes=tuple(cfg.team_sizes),
+        maps=maps,
+        runs=cfg.runs,
+        sim=cfg.sim,
+        method_params=params,
+        start_seed_base=cfg.start_seed,
+    )
+
+
+@hydra.main(config_path=CONFIG_DIR, config_name="sim", version_base="1.3")
+def main(cfg: DictConfig) -> None:
+    try:
+        typed: SimRunConfig = OmegaConf.to_object(cfg)
+        out = pathlib.Path(typed.out) if typed.out else pathlib.Path(HydraConfig.get().runtime.output_dir)
+        if typed.video:
+            check_video_path(out / typed.video)
+        sweep = build_sweep(typed)
+        run_sim_sweep(sweep, out, workers=typed.workers, progress=typed.progress)
+        rows = read_rows(out / "results.csv", COLUMNS)
+        (out / "table3.md").write_text(table3_markdown(rows, typed.baseline) + "\n")
+        files = [out / "results.csv", out / "table3.md"]
+        first = sweep.maps.ids[0]
+        if typed.figure:
+            files.append(figure10(sweep, typed.video_method, first, 0, out / "fig10.png"))
+        if typed.video:
+            files.append(
+                episode_video(sweep, typed.video_method, typed.video_team_size, first, 0, out / typed.video)
+            )
+    except (SweepError, ValueError) as err:
+        print(f"tbde-sim: {err}", file=sys.stderr)
+        sys.exit(2)
+    print(f"{len(rows)} rows in {out}: " + ", ".join(str(f) for f in files))
+
+
+if __name__ == "__main__":
+    main()

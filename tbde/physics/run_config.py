@@ -1,0 +1,67 @@
+"""The schema of ``tbde-sim`` (``configs/sim.yaml``): methods, teams, maps and the physics settings."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from tbde.physics.sim_config import SimConfig
+from tbde.world.config import need
+
+
+@dataclass
+class SimRunConfig:
+    """The Table 3 protocol in MuJoCo: every method on the same maps and starts, and in the grid world."""
+
+    methods: list[str] = field(default_factory=lambda: ["nearest_frontier", "tbde_net", "next_best_view"])
+    team_sizes: list[int] = field(default_factory=lambda: [2, 3, 4])
+    maps: str = "office"  # office (generated floor plans), random (the paper's generator), or a map folder
+    n_maps: int = 10  # office / random maps (a folder: all of its maps)
+    map_seed: int = 4_000_000  # first map seed, apart from training (0..999 999) and tbde-eval's maps
+    runs: int = 1  # start draws per map
+    start_seed: int = 0
+    baseline: str = "nearest_frontier"
+    checkpoint: str | None = None  # tbde_net's checkpoint (None: the shipped one)
+    workers: int = 2
+    out: str | None = None  # None: Hydra's run folder; an existing folder resumes its sweep
+    progress: bool = True
+    figure: bool = True  # fig10.png: the paths of video_method's episode on the first map, per team size
+    video: str | None = "episode.gif"  # in out: one episode (.gif, or .mp4 with tbde[video]); None: none
+    video_method: str = "tbde_net"
+    video_team_size: int = 3
+    sim: SimConfig = field(default_factory=SimConfig)
+
+    def __post_init__(self):
+        need(
+            isinstance(self.maps, str) and bool(self.maps),
+            "maps",
+            "office, random or a map folder",
+            self.maps,
+        )
+        need(isinstance(self.n_maps, int) and self.n_maps >= 1, "n_maps", "an integer >= 1", self.n_maps)
+        need(isinstance(self.runs, int) and self.runs >= 1, "runs", "an integer >= 1", self.runs)
+        need(isinstance(self.workers, int) and self.workers >= 1, "workers", "an integer >= 1", self.workers)
+        need(len(self.methods) > 0, "methods", "a non-empty list of method names", self.methods)
+        need(
+            self.baseline in self.methods,
+            "baseline",
+            f"one of the methods {list(self.methods)}",
+            self.baseline,
+        )
+        need(
+            len(self.team_sizes) > 0 and all(isinstance(n, int) and 1 <= n <= 8 for n in self.team_sizes),
+            "team_sizes",
+            "a non-empty list of integers in 1..8",
+            self.team_sizes,
+        )
+        need(
+            self.video_method in self.methods,
+            "video_method",
+            f"one of the methods {list(self.methods)}",
+            self.video_method,
+        )
+        need(
+            self.video_team_size in self.team_sizes,
+            "video_team_size",
+            f"one of team_sizes {self.team_sizes}",
+            self.video_team_size,
+        )
