@@ -48,6 +48,8 @@ class PhysicsEpisode:
         self.lidar = Lidar(self.model, self.index, phys.lidar)
         starts = np.asarray(starts, dtype=np.int64)
         need(starts.shape == (n, 2), "starts", f"an ({n}, 2) array of (row, col) cells", starts.shape)
+        need(bool(((starts >= 0) & (starts < (self.h, self.w))).all()), "starts",
+             f"cells inside the {self.h} x {self.w} map", starts.tolist())
         need(bool((~grid.occupied[starts[:, 0], starts[:, 1]]).all()), "starts", "free cells",
              starts.tolist())
         self.rng = np.random.default_rng([seed, config.seed_offset])
@@ -206,6 +208,8 @@ class PhysicsEpisode:
         asking = sorted(i for i in self.asking if self.t - self.no_goal_since[i] >= self.config.retry_s)
         if not asking:
             return
+        if len(self.asking) == self.n:  # the whole team waits: all ask in one round, so that it can end
+            asking = sorted(self.asking)
         est = self.estimated_poses()
         grids = [self.grid_message(i) for i in range(self.n)]
         goals = self.planner.plan(grids, est, self.messages(), asking=asking, time_s=self.t)
@@ -290,19 +294,20 @@ class PhysicsEpisode:
         if self.stuck_on_goal[robot] >= self.config.max_stuck_per_goal:
             self._drop_goal(robot)
 
-    def _record_contacts(self) -> None:
-        ncon = self.data.ncon
-        now = set()
-        if ncon:
-            geoms = self.data.contact.geom[:ncon]
-            robot_of = self._robot_of_geom
-            walls = self._is_wall
-            for g1, g2 in geoms:
-                a, b = robot_of[g1], robot_of[g2]
-                if a >= 0 and b >= 0 and a != b:
-                    now.add((min(a, b), max(a, b)))
-                elif a >= 0 and walls[g2] or b >= 0 and walls[g1]:
-                    now.add((max(a, b), -1))
+    def _touching(self, now: set) -> None:
+        """Add the pairs touching at this physics step to ``now``: (robot, robot), (robot, -1) for a wall."""
+        geoms = self.data.contact.geom[:self.data.ncon]
+        if np.count_nonzero(geoms == self._floor) == len(geoms):  # wheels and casters on the floor only
+            return
+        code = np.sort(self._geom_code[geoms], axis=1)  # robot index, -1 wall, -2 other
+        for lo, hi in code[code[:, 0] >= -1].tolist():
+            if lo >= 0 and lo != hi:
+                now.add((lo, hi))
+            elif lo == -1 and hi >= 0:
+                now.add((hi, -1))
+
+    def _record_contacts(self, now: set) -> None:
+        """``now``: the pairs that touched at any physics step of the control period (brief knocks count)."""
         for pair in now - self.contacts:
             self.counts["robot" if pair[1] >= 0 else "wall"] += 1
         self.contacts = now
@@ -319,11 +324,11 @@ class PhysicsEpisode:
     # ------------------------------------------------------------------- run
     def run(self, on_frame=None, frame_every_s: float = 0.5) -> PhysicsMetrics:
         root = self.model.body_rootid[self.model.geom_bodyid]
-        self._robot_of_geom = np.full(self.model.ngeom, -1, dtype=np.int64)
+        self._floor = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+        self._geom_code = np.full(self.model.ngeom, -2, dtype=np.int64)  # what each geom is, for contacts
+        self._geom_code[self.index.wall_geom_ids] = -1
         for i, body in enumerate(self.index.body_ids):
-            self._robot_of_geom[root == body] = i
-        self._is_wall = np.zeros(self.model.ngeom, dtype=bool)
-        self._is_wall[self.index.wall_geom_ids] = True
+            self._geom_code[root == body] = i
         cfg = self.config
         dt = 1.0 / cfg.control.rate_hz
         every = {"scan": max(1, round(cfg.control.rate_hz / cfg.physics.lidar.rate_hz)),
@@ -344,7 +349,10 @@ class PhysicsEpisode:
                 outcome = "completed" if self.coverage() >= cfg.completion_coverage else "exhausted"
                 break
             self._control()
-            mujoco.mj_step(self.model, self.data, nstep=self._substeps)
+            touched: set[tuple[int, int]] = set()
+            for _ in range(self._substeps):
+                mujoco.mj_step(self.model, self.data)
+                self._touching(touched)
             self.t = step * dt
             after = self.true_poses()
             delta = after[:, :2] - poses[:, :2]
@@ -354,7 +362,7 @@ class PhysicsEpisode:
             self.rear += forward
             self._odometry(poses, after)
             poses = after
-            self._record_contacts()
+            self._record_contacts(touched)
             self._trail(poses)
             if step % every["scan"] == 0:
                 self._scan()

@@ -92,12 +92,12 @@ class ExplorationPlanner:
         self.thresholds = (int(occupied_threshold), int(free_threshold))
         self.method_name = method
         self.method = make_method(method, **(method_params or {}))
-        self._shape = None
         self.reset()
 
     def reset(self) -> None:
-        """A new episode: forget the goals given and the frontier cells found dead."""
+        """A new episode (on any map): forget the goals given and the frontier cells found dead."""
         self.method.reset(self.n)
+        self._shape = None  # the next plan() takes its maps' frame as the episode's
         self._goal = np.full(self.n, -1, dtype=np.int64)  # flat cells
         self._decided_s = np.zeros(self.n)
         self._dead = None
