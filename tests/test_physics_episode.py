@@ -127,7 +127,9 @@ def test_wall_collisions_count_every_knock_even_between_control_periods(monkeypa
     """An independent count from every physics step: a control period in which a robot's body touches a wall
     at any step, after one in which it did not, is one collision (so a knock shorter than a period counts,
     and a robot sliding along a wall is one collision)."""
-    ep = _episode(random_map(6, size=100), seed=6)
+    # no safety margin and a long lookahead: corners get cut, so there are knocks to count
+    cfg = SimConfig(safety_margin_m=0.0, control=ControlConfig(lookahead_min_m=0.8, lookahead_gain_s=1.0))
+    ep = _episode(random_map(6, size=100), cfg=cfg, seed=6)
     names = [ep.model.geom(g).name for g in range(ep.model.ngeom)]
     kind = np.array([n.split("_")[0] if n.startswith("robot") else "wall" if n.startswith(("wall", "border_"))
                      else "" for n in names])
@@ -259,7 +261,9 @@ def test_robots_merge_maps_and_hear_each_other_only_within_comm_range(comm):
         frames.append((e.t, [m.logodds.copy() for m in e.maps], e.messages()))
 
     m = ep.run(on_frame=record, frame_every_s=every)
-    assert m.outcome == "completed" and round(every * ep_rate) == 10
+    # small rooms: pockets behind the pillars under min_frontier_size may stay unseen (then 'exhausted')
+    assert m.outcome in ("completed", "exhausted") and m.coverage > 0.95
+    assert round(every * ep_rate) == round(ep_rate / ep.config.comm_rate_hz)  # frames at the comm ticks
     frames = frames[:-1]  # every call but the last follows a communication tick (the first: at t = 0)
     assert len(frames) >= 2
     room_b = np.zeros(grid.shape, dtype=bool)

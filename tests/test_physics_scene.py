@@ -129,7 +129,7 @@ def test_scene_wall_geoms_cover_exactly_the_obstacle_cells():
     assert (model.geom_group[index.wall_geom_ids] == 1).all()
     assert (model.geom_group[index.chassis_geom_ids] == 2).all()
     assert (model.geom_type[index.wall_geom_ids] == mujoco.mjtGeom.mjGEOM_BOX).all()
-    assert model.nu == 4 and model.opt.timestep == pytest.approx(0.005)
+    assert model.nu == 4 and model.opt.timestep == pytest.approx(PhysicsConfig().timestep_s)
     assert model.body_subtreemass[index.body_ids] == pytest.approx([3.0, 3.0])
 
 
@@ -139,7 +139,8 @@ def test_open_edges_are_closed_by_border_walls():
     assert len(index.wall_geom_ids) == 4
     ranges = lidar.true_ranges(data, 0)
     expected = [3.0 - 1.0, 2.0 - 0.5, 1.0, 0.5]  # ahead, left, behind, right
-    np.testing.assert_allclose(ranges[[0, 45, 90, 135]], expected, rtol=1e-6)
+    q = lidar.config.n_rays // 4
+    np.testing.assert_allclose(ranges[[0, q, 2 * q, 3 * q]], expected, rtol=1e-6)
 
 
 # ------------------------------------------------------------------------------------------ LiDAR
@@ -174,7 +175,7 @@ def test_lidar_sees_another_robot_but_never_its_own_body():
     r0, r1 = lidar.true_ranges(data, 0), lidar.true_ranges(data, 1)
     assert r0[0] == pytest.approx(1.0 - 0.15, abs=1e-6)  # straight ahead: robot 1's chassis
     assert r1[0] == pytest.approx(1.0 - 0.15, abs=1e-6)  # and robot 1 sees robot 0
-    assert r0[90] == pytest.approx(0.9, rel=1e-6)  # behind robot 0: the wall at x = 0.1
+    assert r0[lidar.config.n_rays // 2] == pytest.approx(0.9, rel=1e-6)  # behind robot 0: the wall at x = 0.1
     assert min(r0.min(), r1.min()) > 0.8
 
 
@@ -286,7 +287,9 @@ def test_robot_drives_straight_turns_in_place_and_accelerates_within_its_torque(
     limit = 2 * robot.torque_limit_nm / (robot.wheel_radius_m * robot.mass_kg)
     print(f"peak acceleration {accel.max():.3f} m/s^2 (torque limit allows {limit:.3f})")
     assert 0.8 * limit < accel.max() <= 1.02 * limit
-    assert speeds[19] < 0.3 and speeds[-1] == pytest.approx(robot.max_speed_mps, rel=0.01)  # ramps, no jump
+    tenth = round(0.1 / model.opt.timestep) - 1  # the speed after 0.1 s
+    assert speeds[tenth] < 0.3  # it ramps up, no jump
+    assert speeds[-1] == pytest.approx(robot.max_speed_mps, rel=0.01)
 
     _drive(model, data, index, [-wheel, -wheel], 1.0)  # brake and reverse to a stop near the start
     _drive(model, data, index, [0.0, 0.0], 0.5)

@@ -95,7 +95,7 @@ class LidarConfig:
     no return (``inf``). The sensor height must lie inside the chassis so robots see each other.
     """
 
-    n_rays: int = 180
+    n_rays: int = 720
     range_m: float = 12.0
     noise_std_m: float = 0.01
     dropout: float = 0.01
@@ -155,7 +155,7 @@ _NESTED = {"robot": RobotConfig, "lidar": LidarConfig, "mapping": MappingConfig}
 class PhysicsConfig:
     """The whole harness: the MuJoCo time step and the nested robot, LiDAR and mapping settings."""
 
-    timestep_s: float = 0.005
+    timestep_s: float = 0.01
     robot: RobotConfig = field(default_factory=RobotConfig)
     lidar: LidarConfig = field(default_factory=LidarConfig)
     mapping: MappingConfig = field(default_factory=MappingConfig)

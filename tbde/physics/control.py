@@ -21,9 +21,9 @@ class ControlConfig:
     """The local controller: pure pursuit (lookahead grows with speed), rotate in place past
     ``turn_in_place_rad`` of heading error, slow down to stop at the goal, and recovery."""
 
-    rate_hz: float = 20.0
-    lookahead_min_m: float = 0.3
-    lookahead_gain_s: float = 0.6  # lookahead = clamp(gain * speed, min, max)
+    rate_hz: float = 10.0
+    lookahead_min_m: float = 0.15
+    lookahead_gain_s: float = 0.4  # lookahead = clamp(gain * speed, min, max)
     lookahead_max_m: float = 1.0
     turn_in_place_rad: float = 1.0
     goal_tolerance_m: float = 0.2
@@ -113,6 +113,8 @@ class PurePursuit:
                 abs(kappa), 1e-9)
             v_target = max(0.0, min(r.max_speed_mps * math.cos(alpha), v_stop, v_arc))
             w_target = kappa * max(v_target, c.min_turn_speed_mps)
+            if v_target < 0.05 and abs(alpha) > 0.1:  # held back by what it sees: face the path
+                w_target = math.copysign(min(r.max_turn_rate_rps, 2.0 * abs(alpha)), alpha)
             w_target = float(np.clip(w_target, -r.max_turn_rate_rps, r.max_turn_rate_rps))
         return self._ramp(v_target, w_target)
 
@@ -139,6 +141,10 @@ class StuckMonitor:
         self.history: list[tuple[float, float]] = []
         self.recovering = 0  # control periods left in the current recovery
         self.turn = 1.0
+
+    def pause(self) -> None:
+        """The robot is not trying to move (no goal, waiting): standing still is no sign of being stuck."""
+        self.history.clear()
 
     def update(self, pose) -> bool:
         """Record the pose; True when the robot just became stuck (a new stuck event)."""

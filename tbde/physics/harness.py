@@ -56,12 +56,14 @@ class PhysicsEpisode:
         x, y = cell_to_xy(starts[:, 0], starts[:, 1], self.h, res)
         yaw = self.rng.uniform(-np.pi, np.pi, n)
         place_robots(self.model, self.data, self.index, np.stack([x, y, yaw], axis=1))
+        self._poses_at = None
         self.maps = [LogOddsMap((self.h, self.w), res, phys.mapping) for _ in range(n)]
         self.controllers = [PurePursuit(phys.robot, config.control) for _ in range(n)]
         self.monitors = [StuckMonitor(config.control) for _ in range(n)]
         self._search = Planner((self.h, self.w))
         self._kernel = disk_kernel(config.planning_radius_m / res)
         self._escape = max(1, int(math.ceil(3 * config.planning_radius_m / res)))
+        self._body_cells = max(1, int(round(phys.robot.radius_m / res)))
         self._substeps = int(round(1.0 / (config.control.rate_hz * phys.timestep_s)))
         self._truth_free = ~grid.occupied
         self._check_fit(starts)
@@ -111,7 +113,12 @@ class PhysicsEpisode:
 
     # ---------------------------------------------------------------- sensing
     def true_poses(self) -> np.ndarray:
-        return self.index.robot_poses(self.data)
+        """(n, 3) x, y, yaw from the simulator; read once per physics time (a read-only array)."""
+        if self._poses_at != self.data.time:
+            self._poses = self.index.robot_poses(self.data)
+            self._poses.setflags(write=False)
+            self._poses_at = self.data.time
+        return self._poses
 
     def estimated_poses(self) -> np.ndarray:
         return self.true_poses() + self.drift
@@ -140,8 +147,9 @@ class PhysicsEpisode:
             self.front[i] = float(front.min()) if front.size else math.inf
             self.rear[i] = float(rear.min()) if rear.size else math.inf
 
-    def _communicate(self) -> None:
-        """Networks: connected components of 'within comm range'; each merges maps and hears its members."""
+    def _communicate(self, merge_maps: bool = True) -> None:
+        """Networks: connected components of 'within comm range'. Members hear each other's pose and goal at
+        every control period and merge their maps at the communication rate (``merge_maps``)."""
         poses = self.true_poses()
         d = np.hypot(*(poses[:, None, :2] - poses[None, :, :2]).transpose(2, 0, 1))
         adjacent = d <= self.config.comm_range_m
@@ -151,7 +159,7 @@ class PhysicsEpisode:
         est = self.estimated_poses()
         self.networks = [list(np.flatnonzero(label == lab)) for lab in np.unique(label)]
         for members in self.networks:
-            if len(members) > 1:
+            if merge_maps and len(members) > 1:
                 merged = merge([self.maps[i].logodds for i in members])
                 for i in members:
                     self.maps[i].logodds[...] = merged
@@ -184,6 +192,12 @@ class PhysicsEpisode:
     def _plan_path(self, robot: int, known: np.ndarray | None = None) -> bool:
         """A shortest path on the robot's own map, inflated by the planning radius; False if none."""
         known = self.known_map(robot) if known is None else known
+        mates = self._teammates_near(robot, 3.0)
+        if len(mates):  # teammates close by (it heard where) are obstacles for the path search
+            known = known.copy()
+            rows, cols = xy_to_cell(mates[:, 0], mates[:, 1], self.h, self.res)
+            for r, c in zip(np.clip(rows, 0, self.h - 1), np.clip(cols, 0, self.w - 1), strict=True):
+                cv2.circle(known, (int(c), int(r)), self._body_cells, int(OBSTACLE), -1)
         trav = traversable_mask(known, self._kernel)
         pose = self.estimated_poses()[robot]
         source = nearest_traversable(trav, self._cell(pose), self._escape)
@@ -221,6 +235,7 @@ class PhysicsEpisode:
             self.counts["decisions"] += 1
             self.goal_log.append((self.t, robot, float(goal[0]), float(goal[1])))
             self.stuck_on_goal[robot] = 0
+            self.monitors[robot].pause()
             if self._plan_path(robot):
                 self.asking.discard(robot)
                 self.no_goal_since[robot] = -np.inf
@@ -248,15 +263,28 @@ class PhysicsEpisode:
                 self._drop_goal(i)
 
     # ---------------------------------------------------------------- control
-    def _blocked_by_teammate(self, robot: int, poses: np.ndarray) -> bool:
-        """A teammate stands close ahead: the robot with the higher index gives way."""
-        x, y, yaw = poses[robot]
-        for j in range(robot):
-            dx, dy = poses[j, 0] - x, poses[j, 1] - y
-            if math.hypot(dx, dy) < self.config.control.yield_distance_m and \
-                    abs(math.remainder(math.atan2(dy, dx) - yaw, 2 * math.pi)) < math.pi / 3:
-                return True
-        return False
+    def _teammates_near(self, robot: int, within_m: float, below: int | None = None) -> np.ndarray:
+        """(k, 2) positions of the teammates (with an index below ``below``, if given) the robot heard from in
+        the last second within ``within_m``."""
+        heard = (self.t - self.heard_t[robot] <= 1.0) & (np.arange(self.n) != robot)
+        if below is not None:
+            heard &= np.arange(self.n) < below
+        pos = self.heard_pos[robot, heard]
+        me = self.estimated_poses()[robot, :2]
+        return pos[np.hypot(*(pos - me).T) <= within_m] if len(pos) else pos
+
+    def _blocked_by_teammate(self, robot: int) -> bool:
+        """A teammate it heard from with a lower index (right of way) stands on the next metre of its path."""
+        path = self.path[robot]
+        mates = self._teammates_near(robot, self.config.control.yield_distance_m + 1.0, below=robot)
+        if path is None or not len(mates):
+            return False
+        me = self.estimated_poses()[robot, :2]
+        ahead = path[np.hypot(*(path - me).T) <= 1.0]
+        if not len(ahead):
+            return False
+        gap = np.hypot(ahead[:, None, 0] - mates[None, :, 0], ahead[:, None, 1] - mates[None, :, 1])
+        return bool((gap < 2 * self.config.physics.robot.radius_m + 0.1).any())
 
     def _control(self) -> None:
         poses = self.estimated_poses()
@@ -271,11 +299,16 @@ class PhysicsEpisode:
                 if not mon.recovering and i not in self.asking and not self._plan_path(i):
                     self._drop_goal(i)
             elif i in self.asking or self.path[i] is None:
+                mon.pause()
                 v, w = ctl.stop()
-            elif self._blocked_by_teammate(i, poses):
+            elif self._blocked_by_teammate(i):
+                # Wait, and look for a way around it (teammates are obstacles in the path search).
+                mon.pause()
                 self.yielding[i] += dt
                 v, w = ctl.stop()
-                if self.yielding[i] >= self.config.control.max_yield_s:
+                if self.t >= self.next_replan[i] - self.config.replan_s + 0.5 and not self._plan_path(i):
+                    self._drop_goal(i)
+                elif self.yielding[i] >= self.config.control.max_yield_s:
                     self.yielding[i] = 0.0
                     self._stuck(i)
             else:
@@ -367,8 +400,9 @@ class PhysicsEpisode:
             if step % every["scan"] == 0:
                 self._scan()
                 self._check_goals()
-            if step % every["comm"] == 0:
-                self._communicate()
+            merge_now = step % every["comm"] == 0
+            self._communicate(merge_maps=merge_now)
+            if merge_now:
                 if self.coverage() >= cfg.completion_coverage:
                     outcome = "completed"
                     break

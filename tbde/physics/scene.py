@@ -170,7 +170,7 @@ def _border_xml(occ: np.ndarray, res: float) -> dict[str, str]:
 
 
 def build_scene(grid: GridMap, n_robots: int, robot: RobotConfig,
-                timestep_s: float = 0.005) -> tuple[mujoco.MjModel, SceneIndex]:
+                timestep_s: float = 0.01) -> tuple[mujoco.MjModel, SceneIndex]:
     """Compile the MuJoCo model of `grid` with `n_robots` robots parked outside the map.
 
     The robots wait in a row below the map's lower-left corner; call `place_robots` to put them in.

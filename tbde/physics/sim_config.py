@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 from tbde.physics.config import PhysicsConfig
 from tbde.physics.control import ControlConfig
@@ -34,9 +34,10 @@ class SimConfig:
 
     def __post_init__(self):
         if isinstance(self.physics, dict):
-            self.physics = PhysicsConfig.from_dict(self.physics) if hasattr(PhysicsConfig, "from_dict") \
-                else PhysicsConfig(**self.physics)
+            self.physics = PhysicsConfig.from_dict(self.physics)
         if isinstance(self.control, dict):
+            known = {f.name for f in fields(ControlConfig)}
+            need(set(self.control) <= known, "control", f"keys among {sorted(known)}", sorted(self.control))
             self.control = ControlConfig(**self.control)
         need(isinstance(self.comm_range_m, int | float) and self.comm_range_m >= 0, "comm_range_m",
              ">= 0 (inf: unlimited)", self.comm_range_m)
@@ -53,6 +54,12 @@ class SimConfig:
         need(abs(steps - round(steps)) < 1e-6 and round(steps) >= 1, "control.rate_hz",
              f"a rate whose period is a whole number of physics steps ({self.physics.timestep_s} s)",
              self.control.rate_hz)
+        # The LiDAR and the map exchange run every k-th control period: their rates divide the control rate.
+        rates = (("physics.lidar.rate_hz", self.physics.lidar.rate_hz), ("comm_rate_hz", self.comm_rate_hz))
+        for name, rate in rates:
+            k = self.control.rate_hz / rate
+            need(abs(k - round(k)) < 1e-6 and round(k) >= 1, name,
+                 f"the control rate ({self.control.rate_hz} Hz) divided by a whole number", rate)
 
     @property
     def planning_radius_m(self) -> float:
