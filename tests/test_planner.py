@@ -45,7 +45,8 @@ def flat(frame: OccupancyGrid, xy) -> int:
 
 @pytest.mark.parametrize("method", ["nearest_frontier", "next_best_view", "coordinated_utility", "assignment",
                                     "planning_based", "random_frontier",
-                                    pytest.param("tbde_net", marks=pytest.mark.slow)])
+                                    pytest.param("tbde_net", marks=pytest.mark.slow),
+                                    pytest.param("dme_drl", marks=pytest.mark.slow)])
 def test_the_planner_gives_the_grid_world_methods_goals(method):
     """Driving a grid-world episode, the planner (fed ROS-style messages of the world's state) gives exactly
     the goals of the method run on the world, decision after decision."""

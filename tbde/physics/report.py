@@ -122,6 +122,17 @@ def table3_markdown(rows: list[dict], baseline: str = BASELINE) -> str:
                 f"| {'–' if math.isnan(gap) else f'{gap:+.3f} [{lo:+.3f}, {hi:+.3f}] ({pairs})'} "
                 f"| {'–' if paper is None else f'{paper[0]}, {paper[1]}'} |"
             )
+    f = sweep_figures(rows)
+    if f:
+        lines += [
+            "",
+            f"Over all {f['episodes']} physics episodes: {100 * f['coverage_at_least_95']:.1f} % end with "
+            ">= 95 % of the true reachable free space mapped; map agreement with the ground truth on the "
+            f"cells a robot calls known: min {100 * f['map_agreement_min']:.2f} %, "
+            f"mean {100 * f['map_agreement_mean']:.2f} %; "
+            f"outcomes {f['outcomes']}; median speed {f['real_time_factor_median']}x real time per episode "
+            "(wall time of one worker, the sweep's workers sharing the cores).",
+        ]
     lines += [
         "",
         "Means ± 95 % confidence half-widths over episodes (time and distance: completed episodes). "
@@ -132,6 +143,26 @@ def table3_markdown(rows: list[dict], baseline: str = BASELINE) -> str:
         "another robot; stuck: recoveries started.",
     ]
     return "\n".join(lines)
+
+
+def sweep_figures(rows: list[dict]) -> dict:
+    """The issue's figures over every physics episode: speed, map agreement, coverage at the end."""
+    phys = [r for r in rows if r["engine"] == "physics"]
+    if not phys:
+        return {}
+    agree = np.array([float(r["map_agreement"]) for r in phys])
+    cover = np.array([float(r["coverage"]) for r in phys])
+    speed = np.array([float(r["time_s"]) / max(float(r["wall_s"]), 1e-9) for r in phys])
+    return {
+        "episodes": len(phys),
+        "real_time_factor_median": round(float(np.median(speed)), 1),
+        "map_agreement_min": round(float(agree.min()), 5),
+        "map_agreement_mean": round(float(agree.mean()), 5),
+        "coverage_at_least_95": round(float((cover >= 0.95).mean()), 4),
+        "outcomes": {
+            o: int(sum(r["outcome"] == o for r in phys)) for o in ("completed", "exhausted", "truncated")
+        },
+    }
 
 
 def figure10(sweep, method: str, map_id: str, run: int, path) -> pathlib.Path:
