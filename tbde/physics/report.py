@@ -33,7 +33,8 @@ def paired(rows: list[dict], method: str, n: int, key: str, engine: str, baselin
     ours, theirs = [], []
     for (m, team, map_id, run), r in tasks.items():
         b = tasks.get((baseline, team, map_id, run))
-        if m == method and team == n and b is not None and r["outcome"] == b["outcome"] == "completed":
+        both = b is not None and r["outcome"] == b["outcome"] == "completed" and float(b[key]) > 0
+        if m == method and team == n and both:
             ours.append(float(r[key]))
             theirs.append(float(b[key]))
     return np.asarray(ours), np.asarray(theirs)
@@ -51,7 +52,8 @@ def ratio_gap(
         if m != method or team != n or kb not in phys or k not in grid or kb not in grid:
             continue
         four = (r, phys[kb], grid[k], grid[kb])
-        if all(x["outcome"] == "completed" for x in four):
+        if all(x["outcome"] == "completed" for x in four) and float(four[1]["time_s"]) > 0 \
+                and float(four[3]["time_s"]) > 0:
             quads.append([float(x["time_s"]) for x in four])
     if not quads:
         return math.nan, math.nan, math.nan, 0
