@@ -1,7 +1,9 @@
-"""The physics harness (issue 13): MuJoCo robots with wheels, contacts and ray-cast LiDAR on a GridMap.
+"""The physics harness (issue 13, paper section 6.2): the exploration team in MuJoCo.
 
 `build_scene` compiles a map into static wall boxes plus differential-drive robots; `Lidar` casts their
-scans with `mujoco.mj_multiRay`; `LogOddsMap` turns scans into occupancy maps that `merge` shares.
+scans with `mujoco.mj_multiRay`; `LogOddsMap` turns scans into occupancy maps that `merge` shares;
+`tbde.physics.control` drives the robots along their paths; `tbde.physics.harness.PhysicsEpisode` runs an
+episode with any method through the planner API; `tbde.physics.protocol` is tbde-sim's Table 3 sweep.
 """
 
 from tbde.physics.config import LidarConfig, MappingConfig, PhysicsConfig, RobotConfig

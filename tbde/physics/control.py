@@ -22,8 +22,8 @@ class ControlConfig:
     ``turn_in_place_rad`` of heading error, slow down to stop at the goal, and recovery."""
 
     rate_hz: float = 10.0
-    lookahead_min_m: float = 0.25
-    lookahead_gain_s: float = 0.5  # lookahead = clamp(gain * speed, min, max)
+    lookahead_min_m: float = 0.2
+    lookahead_gain_s: float = 0.45  # lookahead = clamp(gain * speed, min, max)
     lookahead_max_m: float = 1.0
     turn_in_place_rad: float = 1.0
     goal_tolerance_m: float = 0.2
