@@ -128,7 +128,8 @@ def test_wall_collisions_count_every_knock_even_between_control_periods(monkeypa
     at any step, after one in which it did not, is one collision (so a knock shorter than a period counts,
     and a robot sliding along a wall is one collision)."""
     # no safety margin and a long lookahead: corners get cut, so there are knocks to count
-    cfg = SimConfig(safety_margin_m=0.0, control=ControlConfig(lookahead_min_m=0.8, lookahead_gain_s=1.0))
+    cfg = SimConfig(safety_margin_m=0.0, control=ControlConfig(lookahead_min_m=0.8, lookahead_gain_s=1.0,
+                                                               stop_distance_m=0.01))
     ep = _episode(random_map(6, size=100), cfg=cfg, seed=6)
     names = [ep.model.geom(g).name for g in range(ep.model.ngeom)]
     kind = np.array([n.split("_")[0] if n.startswith("robot") else "wall" if n.startswith(("wall", "border_"))
@@ -370,3 +371,20 @@ def test_bad_planner_grids_and_messages_fail_naming_the_field():
         TeamMessages(np.zeros((2, 2, 3)), np.zeros((2, 2, 2)), np.zeros((2, 2)))
     with pytest.raises(ConfigError, match="free_threshold"):
         ExplorationPlanner("nearest_frontier", 2, free_threshold=60, occupied_threshold=40)
+
+
+@pytest.mark.slow
+def test_a_team_jammed_together_does_not_deadlock():
+    """Regression (office floor 5 000 000, 4 nearest-frontier robots): three robots jammed in a doorway, the
+    two with no goal boxed in by teammates as path obstacles and the third giving way to them, waited out the
+    600 s cap at 92.6 % coverage. Paths now fall back to going through teammates, and a robot gives way only
+    to a teammate under way."""
+    from tbde.world.floor_plans import office_map
+
+    seed = 5_000_000
+    grid = office_map(seed)
+    cfg = SimConfig()
+    world = ExplorationWorld(grid, WorldConfig(n_robots=4, robot_radius_m=cfg.planning_radius_m), seed=seed)
+    world.reset()
+    m = PhysicsEpisode(grid, physics_planner("nearest_frontier", 4, cfg), cfg, world.cells(), seed=seed).run()
+    assert m.outcome == "completed" and m.time_s < 120

@@ -190,9 +190,13 @@ class PhysicsEpisode:
         return int(np.clip(r[0], 0, self.h - 1)), int(np.clip(c[0], 0, self.w - 1))
 
     def _plan_path(self, robot: int, known: np.ndarray | None = None) -> bool:
-        """A shortest path on the robot's own map, inflated by the planning radius; False if none."""
+        """A shortest path on the robot's own map, inflated by the planning radius: around the teammates close
+        by if there is one, else through them (they move; the one giving way waits). False if none."""
         known = self.known_map(robot) if known is None else known
-        mates = self._teammates_near(robot, 3.0)
+        return self._search_path(robot, known, around_teammates=True) or self._search_path(robot, known)
+
+    def _search_path(self, robot: int, known: np.ndarray, around_teammates: bool = False) -> bool:
+        mates = self._teammates_near(robot, 3.0) if around_teammates else ()
         if len(mates):  # teammates close by (it heard where) are obstacles for the path search
             known = known.copy()
             rows, cols = xy_to_cell(mates[:, 0], mates[:, 1], self.h, self.res)
@@ -264,11 +268,11 @@ class PhysicsEpisode:
 
     # ---------------------------------------------------------------- control
     def _teammates_near(self, robot: int, within_m: float, below: int | None = None) -> np.ndarray:
-        """(k, 2) positions of the teammates (with an index below ``below``, if given) the robot heard from in
-        the last second within ``within_m``."""
+        """(k, 2) positions of the teammates the robot heard from in the last second within ``within_m``;
+        with ``below``: only those with a lower index under way (a goal heard): it gives way to them."""
         heard = (self.t - self.heard_t[robot] <= 1.0) & (np.arange(self.n) != robot)
         if below is not None:
-            heard &= np.arange(self.n) < below
+            heard &= (np.arange(self.n) < below) & np.isfinite(self.heard_goal[robot, :, 0])
         pos = self.heard_pos[robot, heard]
         me = self.estimated_poses()[robot, :2]
         return pos[np.hypot(*(pos - me).T) <= within_m] if len(pos) else pos
