@@ -365,17 +365,10 @@ def _run_locked(sweep: Sweep, out: pathlib.Path, workers: int, progress: bool) -
         "w",
     )
     todo = [t for t in sweep.tasks() if t.key not in done]
-    bar = tqdm(
-        total=len(sweep.tasks()),
-        initial=len(sweep.tasks()) - len(todo),
-        unit="ep",
-        desc="episodes",
-        file=sys.stderr,
-        disable=not progress,
-        smoothing=0.05,
-    )
+    bar = episode_bar(len(sweep.tasks()), len(sweep.tasks()) - len(todo), progress)
 
-    def record(row: dict, curve: list[dict]) -> None:
+    def record(result: tuple[dict, list[dict]]) -> None:
+        row, curve = result
         write_rows(curves_path, CURVE_COLUMNS, curve, "a")  # the curve first: a result implies its curve
         write_rows(results_path, RESULT_COLUMNS, [row], "a")
         done_rows.append(row)
@@ -383,14 +376,25 @@ def _run_locked(sweep: Sweep, out: pathlib.Path, workers: int, progress: bool) -
         bar.update()
 
     try:
-        if workers <= 1:
-            for task in todo:
-                record(*run_task(sweep, task))
-        else:
-            with ProcessPoolExecutor(max_workers=workers, initializer=one_thread_per_worker) as pool:
-                futures = [pool.submit(run_task, sweep, t) for t in todo]
-                for future in as_completed(futures):
-                    record(*future.result())
+        run_tasks(run_task, sweep, todo, workers, record)
     finally:
         bar.close()
     return done_rows
+
+
+def episode_bar(total: int, done: int, progress: bool) -> tqdm:
+    """The sweeps' progress bar: episodes done of ``total`` (resumed ones included), rate and ETA."""
+    return tqdm(total=total, initial=done, unit="ep", desc="episodes", file=sys.stderr, disable=not progress,
+                smoothing=0.05)
+
+
+def run_tasks(fn, sweep, tasks: list, workers: int, record) -> None:
+    """``record(fn(sweep, task))`` for every task, in this process or in a pool of ``workers`` processes (one
+    torch thread each), in the order they finish."""
+    if workers <= 1:
+        for task in tasks:
+            record(fn(sweep, task))
+        return
+    with ProcessPoolExecutor(max_workers=workers, initializer=one_thread_per_worker) as pool:
+        for future in as_completed([pool.submit(fn, sweep, t) for t in tasks]):
+            record(future.result())

@@ -10,19 +10,16 @@ from __future__ import annotations
 
 import json
 import pathlib
-import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
-
-from tqdm import tqdm
 
 from tbde.evaluation.sweep import (
     MapSource,
     SweepError,
     claim_folder,
-    one_thread_per_worker,
+    episode_bar,
     read_rows,
+    run_tasks,
     start_seed,
     write_rows,
 )
@@ -220,15 +217,7 @@ def run_sim_sweep(sweep: SimSweep, out, workers: int = 1, progress: bool = True)
         rows = [r for r in rows if _key(r) in done]
         write_rows(path, COLUMNS, rows, "w")
         todo = [t for t in sweep.tasks() if t.key not in done]
-        bar = tqdm(
-            total=len(sweep.tasks()),
-            initial=len(sweep.tasks()) - len(todo),
-            unit="ep",
-            desc="episodes",
-            file=sys.stderr,
-            disable=not progress,
-            smoothing=0.05,
-        )
+        bar = episode_bar(len(sweep.tasks()), len(sweep.tasks()) - len(todo), progress)
 
         def record(pair: list[dict]) -> None:
             write_rows(path, COLUMNS, pair, "a")
@@ -243,13 +232,7 @@ def run_sim_sweep(sweep: SimSweep, out, workers: int = 1, progress: bool = True)
             bar.update()
 
         try:
-            if workers <= 1:
-                for task in todo:
-                    record(run_sim_task(sweep, task))
-            else:
-                with ProcessPoolExecutor(max_workers=workers, initializer=one_thread_per_worker) as pool:
-                    for future in as_completed([pool.submit(run_sim_task, sweep, t) for t in todo]):
-                        record(future.result())
+            run_tasks(run_sim_task, sweep, todo, workers, record)
         finally:
             bar.close()
         return rows
