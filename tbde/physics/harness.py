@@ -17,7 +17,7 @@ import cv2
 import mujoco
 import numpy as np
 
-from tbde.physics.control import PurePursuit, StuckMonitor, wheel_speeds
+from tbde.physics.control import PurePursuit, StuckMonitor, wheel_speeds, wrap
 from tbde.physics.lidar import Lidar
 from tbde.physics.mapping import LogOddsMap, merge
 from tbde.physics.scene import build_scene, cell_to_xy, place_robots, xy_to_cell
@@ -66,7 +66,15 @@ class PhysicsEpisode:
         self._body_cells = max(1, int(round(phys.robot.radius_m / res)))
         self._substeps = int(round(1.0 / (config.control.rate_hz * phys.timestep_s)))
         self._truth_free = ~grid.occupied
+        self._no_dead = np.zeros(grid.shape, dtype=np.uint8)  # the harness marks no frontier dead
         self._check_fit(starts)
+        # What each geom is, for counting contacts: a robot's index, -1 a wall, -2 anything else.
+        root = self.model.body_rootid[self.model.geom_bodyid]
+        self._floor = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+        self._geom_code = np.full(self.model.ngeom, -2, dtype=np.int64)
+        self._geom_code[self.index.wall_geom_ids] = -1
+        for i, body in enumerate(self.index.body_ids):
+            self._geom_code[root == body] = i
         _, labels = cv2.connectedComponents(self._truth_free.view(np.uint8), connectivity=4)
         self._reachable = np.isin(labels, np.unique(labels[starts[:, 0], starts[:, 1]]))
         self._n_reachable = int(self._reachable.sum())
@@ -153,9 +161,10 @@ class PhysicsEpisode:
         poses = self.true_poses()
         d = np.hypot(*(poses[:, None, :2] - poses[None, :, :2]).transpose(2, 0, 1))
         adjacent = d <= self.config.comm_range_m
-        label = np.arange(self.n)
-        for _ in range(self.n):  # label propagation: at most n rounds on n nodes
-            label = np.array([label[adjacent[i]].min() for i in range(self.n)])
+        reach = adjacent.astype(np.int64)
+        for _ in range(max(1, (self.n - 1).bit_length())):  # transitive closure by squaring (n <= 8)
+            reach = np.minimum(reach @ reach, 1)
+        label = reach.argmax(axis=1)  # each robot's network, named by its lowest member
         est = self.estimated_poses()
         self.networks = [list(np.flatnonzero(label == lab)) for lab in np.unique(label)]
         for members in self.networks:
@@ -261,7 +270,7 @@ class PhysicsEpisode:
                 continue
             known = self.known_map(i)
             r, c = self._cell(self.goal[i])
-            if not goal_is_live(known, np.zeros_like(known), r * self.w + c):
+            if not goal_is_live(known, self._no_dead, r * self.w + c):
                 self._drop_goal(i)
             elif self.t >= self.next_replan[i] and not self._plan_path(i, known):
                 self._drop_goal(i)
@@ -310,6 +319,7 @@ class PhysicsEpisode:
                 mon.pause()
                 self.yielding[i] += dt
                 v, w = ctl.stop()
+                # (at most every half second: the last plan was at next_replan - replan_s)
                 if self.t >= self.next_replan[i] - self.config.replan_s + 0.5 and not self._plan_path(i):
                     self._drop_goal(i)
                 elif self.yielding[i] >= self.config.control.max_yield_s:
@@ -354,18 +364,12 @@ class PhysicsEpisode:
         if sigma <= 0:
             return
         step = np.hypot(*(after[:, :2] - before[:, :2]).T)
-        turn = np.abs(np.vectorize(math.remainder)(after[:, 2] - before[:, 2], 2 * math.pi))
+        turn = np.abs(wrap(after[:, 2] - before[:, 2]))
         self.drift[:, :2] += self.rng.normal(0.0, 1.0, (self.n, 2)) * sigma * step[:, None]
         self.drift[:, 2] += self.rng.normal(0.0, 1.0, self.n) * sigma * turn
 
     # ------------------------------------------------------------------- run
     def run(self, on_frame=None, frame_every_s: float = 0.5) -> PhysicsMetrics:
-        root = self.model.body_rootid[self.model.geom_bodyid]
-        self._floor = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
-        self._geom_code = np.full(self.model.ngeom, -2, dtype=np.int64)  # what each geom is, for contacts
-        self._geom_code[self.index.wall_geom_ids] = -1
-        for i, body in enumerate(self.index.body_ids):
-            self._geom_code[root == body] = i
         cfg = self.config
         dt = 1.0 / cfg.control.rate_hz
         every = {"scan": max(1, round(cfg.control.rate_hz / cfg.physics.lidar.rate_hz)),

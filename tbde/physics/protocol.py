@@ -147,8 +147,9 @@ class SimSweep:
         world.reset()
         return seed, world.cells()
 
-    def physics_episode(self, task: SimTask) -> PhysicsEpisode:
-        seed, starts = self.starts(task)
+    def physics_episode(self, task: SimTask, starts=None) -> PhysicsEpisode:
+        """The task's physics episode, not yet run; ``starts``: its ``(seed, cells)`` if already drawn."""
+        seed, starts = self.starts(task) if starts is None else starts
         planner = physics_planner(
             task.method.split(":", 1)[0], task.team_size, self.sim, self.method_params.get(task.method)
         )
@@ -158,7 +159,7 @@ class SimSweep:
 def run_sim_task(sweep: SimSweep, task: SimTask) -> list[dict]:
     """The physics row and the grid-world row of one task."""
     seed, starts = sweep.starts(task)
-    episode = sweep.physics_episode(task)
+    episode = sweep.physics_episode(task, (seed, starts))
     m = episode.run()
     base = {
         "method": task.method,

@@ -19,7 +19,7 @@ from tbde.planner.occupancy import FREE_THRESHOLD, OCCUPIED_THRESHOLD, Occupancy
 from tbde.planner.snapshot import DecisionSnapshot
 from tbde.world.cells import FREE, UNKNOWN
 from tbde.world.config import WorldConfig, need
-from tbde.world.frontiers import frontier_mask, frontier_targets, goal_is_live
+from tbde.world.frontiers import frontier_cells_near, frontier_targets, goal_is_live
 from tbde.world.planning import (
     PathsFrom,
     Planner,
@@ -101,7 +101,6 @@ class ExplorationPlanner:
         self._goal = np.full(self.n, -1, dtype=np.int64)  # flat cells
         self._decided_s = np.zeros(self.n)
         self._dead = None
-        self._checked = False
 
     # ------------------------------------------------------------------ the call
     def plan(self, grids: Sequence[OccupancyGrid], poses, messages: TeamMessages | None = None,
@@ -124,10 +123,8 @@ class ExplorationPlanner:
             self._res = frame.resolution
             radius = self.config.robot_radius_m / frame.resolution
             self._kernel, self._footprint = disk_kernel(radius), disk_offsets(radius)
-        need((h, w) == self._shape, "grids", f"the shape of this episode's first maps {self._shape}", (h, w))
-        if not self._checked:
             self.method.check_task(self.n, (h, w))
-            self._checked = True
+        need((h, w) == self._shape, "grids", f"the shape of this episode's first maps {self._shape}", (h, w))
         cells = np.array([frame.cell_of(p) for p in poses], dtype=np.int64)
         maps = np.stack([self._known(g, cells[i]) for i, g in enumerate(grids)])
         heard_cell, heard_goal = self._heard_cells(frame, messages)
@@ -206,12 +203,9 @@ class ExplorationPlanner:
             return
         if not goal_is_live(known, self._dead[robot], goal):
             return
-        r, c = divmod(goal, w)
-        r0, r1, c0, c1 = max(r - 2, 0), min(r + 3, h), max(c - 2, 0), min(c + 3, w)
-        block = frontier_mask(known[r0:r1, c0:c1], "robust", self._dead[robot][r0:r1, c0:c1])
-        rr, cc = np.nonzero(block)
+        cells = frontier_cells_near(known, self._dead[robot], goal)
         for j in np.flatnonzero(age_s == 0.0):
-            self._dead[j][rr + r0, cc + c0] = 1
+            self._dead[j].flat[cells] = 1
 
     def _heard_cells(self, frame: OccupancyGrid, messages: TeamMessages):
         h, w = frame.shape
@@ -219,11 +213,9 @@ class ExplorationPlanner:
         def to_cells(xy):
             out = np.full(xy.shape[:2] + (2,), -1, dtype=np.int64)
             ok = np.isfinite(xy).all(axis=-1)
-            ix = np.floor((xy[..., 0] - frame.origin[0]) / frame.resolution)
-            iy = np.floor((xy[..., 1] - frame.origin[1]) / frame.resolution)
-            rows, cols = h - 1 - iy, ix
+            rows, cols = frame.cells_of(np.where(ok[..., None], xy, 0.0))
             ok &= (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
-            out[ok, 0], out[ok, 1] = rows[ok].astype(np.int64), cols[ok].astype(np.int64)
+            out[ok, 0], out[ok, 1] = rows[ok], cols[ok]
             return out
 
         cell = to_cells(messages.position)

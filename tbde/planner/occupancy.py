@@ -83,11 +83,18 @@ class OccupancyGrid:
         return cls(data[::-1].copy(), known.shape[1], known.shape[0], float(resolution), tuple(origin))
 
     # ---------------------------------------------------------------- frames
+    def cells_of(self, xy) -> tuple[np.ndarray, np.ndarray]:
+        """int64 (rows, cols), in the world's row order, of the cells holding the points ``xy`` (..., 2) in
+        metres (outside the map where the points are)."""
+        xy = np.asarray(xy, dtype=np.float64)
+        ix = np.floor((xy[..., 0] - self.origin[0]) / self.resolution).astype(np.int64)
+        iy = np.floor((xy[..., 1] - self.origin[1]) / self.resolution).astype(np.int64)
+        return self.height - 1 - iy, ix
+
     def cell_of(self, xy) -> tuple[int, int]:
         """The world's (row, col) of the cell holding the point (x, y) in metres."""
-        ix = math.floor((float(xy[0]) - self.origin[0]) / self.resolution)
-        iy = math.floor((float(xy[1]) - self.origin[1]) / self.resolution)
-        return self.height - 1 - iy, ix
+        r, c = self.cells_of(np.asarray(xy, dtype=np.float64)[:2])
+        return int(r), int(c)
 
     def centre_of(self, row: int, col: int) -> tuple[float, float]:
         """(x, y) in metres of the centre of the world's cell (row, col)."""

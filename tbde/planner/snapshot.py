@@ -13,7 +13,8 @@ import numpy as np
 
 from tbde.world.config import WorldConfig
 from tbde.world.frontiers import FrontierTargets
-from tbde.world.types import GoalError, RobotView
+from tbde.world.queries import WorldQueries
+from tbde.world.types import GoalError
 
 
 @dataclass(frozen=True)
@@ -58,10 +59,9 @@ class DecisionSnapshot:
             raise GoalError(f"robot {robot} is not asking for a goal (asking: {self.asking})")
         return self._targets[robot]
 
-    def local_map(self, robot: int) -> np.ndarray:
-        view = self._maps[robot].view()
-        view.setflags(write=False)
-        return view
+    # The world's own: they read only self._maps and the queries above.
+    local_map = WorldQueries.local_map
+    view = WorldQueries.view
 
     @property
     def global_map(self) -> np.ndarray:
@@ -82,11 +82,3 @@ class DecisionSnapshot:
 
     def remaining_path(self) -> np.ndarray:
         return self._remaining.copy()
-
-    def view(self, robot: int) -> RobotView:
-        heard = self.teammates(robot)
-        r, c = (int(v) for v in self._cells[robot])
-        return RobotView(robot=robot, time_s=self.time_s, cell=(r, c), local_map=self.local_map(robot),
-                         targets=self.targets(robot), teammate_cell=heard["cell"],
-                         teammate_goal=heard["goal"], teammate_age_s=heard["age_s"],
-                         resolution=self.grid.resolution, config=self.config)

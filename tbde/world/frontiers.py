@@ -272,3 +272,13 @@ def goal_is_live(known: np.ndarray, dead: np.ndarray, goal: int) -> bool:
             if _is_frontier(known, dead, r, c):
                 return True
     return False
+
+
+def frontier_cells_near(known: np.ndarray, dead: np.ndarray, goal: int, reach: int = 2) -> np.ndarray:
+    """Flat indices of the robust frontier cells within ``reach`` cells (a square) of the flat cell ``goal``:
+    what a robot standing at a goal it could not clear marks dead."""
+    h, w = known.shape
+    r, c = divmod(int(goal), w)
+    r0, r1, c0, c1 = max(r - reach, 0), min(r + reach + 1, h), max(c - reach, 0), min(c + reach + 1, w)
+    rr, cc = np.nonzero(frontier_mask(known[r0:r1, c0:c1], "robust", dead[r0:r1, c0:c1]))
+    return (rr + r0) * w + (cc + c0)

@@ -26,7 +26,13 @@ from tbde.world import dynamics as dyn
 from tbde.world import starts as placement
 from tbde.world.cells import FREE, OBSTACLE, UNKNOWN
 from tbde.world.config import WorldConfig
-from tbde.world.frontiers import FrontierTargets, frontier_mask, frontier_targets, goal_is_live
+from tbde.world.frontiers import (
+    FrontierTargets,
+    frontier_cells_near,
+    frontier_mask,
+    frontier_targets,
+    goal_is_live,
+)
 from tbde.world.lidar import flat_rays
 from tbde.world.maps import GridMap
 from tbde.world.planning import (
@@ -373,11 +379,7 @@ class ExplorationWorld(WorldQueries):
         if self.config.frontier_pipeline == "paper":
             cells = self._goal_cluster[robot]
         else:
-            r, c = divmod(goal, self.w)
-            r0, r1, c0, c1 = max(r - 2, 0), min(r + 3, self.h), max(c - 2, 0), min(c + 3, self.w)
-            block = frontier_mask(self._maps[robot][r0:r1, c0:c1], "robust", self._dead[robot][r0:r1, c0:c1])
-            rr, cc = np.nonzero(block)
-            cells = (rr + r0) * self.w + (cc + c0)
+            cells = frontier_cells_near(self._maps[robot], self._dead[robot], goal)
         members = [j for j in range(self.n) if self._net[robot] >> j & 1]
         for j in members:
             self._dead[j].flat[cells] = 1
