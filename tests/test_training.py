@@ -238,10 +238,10 @@ def test_targets_td0_and_td_lambda(tiny_models, rollout_batch):
     lam1.load_state_dict(td0.state_dict(), strict=False)
     batch = rollout_batch(actor, n_steps=60)
     with torch.no_grad():
-        target = td0._target(batch.clone())
+        target, _ = td0._target(batch.clone())
         q = _next_q(td0, batch)
-        ret = lam1._target(batch.clone())
-        scaled = half._target(batch)
+        ret, _ = lam1._target(batch.clone())
+        scaled, _ = half._target(batch)
     r = batch["next", "agents", "reward"]
     alive = 1 - batch["next", "terminated"].unsqueeze(-2).float()
     assert torch.allclose(target, r + 0.9 * alive * q, atol=1e-5)

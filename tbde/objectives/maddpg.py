@@ -20,6 +20,9 @@ TorchRL's ``DDPGLoss`` assumes continuous actions, so this is our own ``LossModu
 - Sequences: batches are ``(B, T)`` slices from a ``SliceSampler`` (``output_layout=
   "batch_time"``); LSTM actors run over them in recurrent mode from the stored recurrent state;
   padded steps (``("collector", "mask")`` False) are masked out of every term.
+- **Time-outs**: a truncated step reaches a state where no robot acts (the world stopped them
+  all); the critic never trains on one, so that step is left out of the value loss and no
+  return bootstraps from it (TD(lambda) stops one step earlier, at the last state with actors).
 - ``discount="time"`` discounts by ``gamma ** elapsed_s`` (a semi-MDP: decision steps last
   different times); ``"step"`` (default) by ``gamma`` per decision.
 
@@ -168,8 +171,14 @@ class MADDPGLoss(LossModule):
         with params.to_module(self.actor_network), set_recurrent_mode(True), set_interaction_type(kind):
             return self.actor_network(sub)
 
-    def _target(self, td: TensorDictBase) -> torch.Tensor:
-        """TD target (B, T, n, 1) from the target actor and critic on the next observations.
+    def _target(self, td: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
+        """TD target (B, T, n, 1) from the target actor and critic on the next observations, and
+        where it is usable (B, T).
+
+        A step into a time-out (truncated: the world stops every robot) reaches a state where no
+        robot acts: the critic never trains on such a state (every stored step has an actor), so
+        its value there is noise. Such a step is unusable (left out of the value loss), and a
+        return stops one step before it, at the last state that has actors (TD(lambda)).
 
         Reads ``td`` only: the estimator gets its own TensorDict of per-agent reward, done,
         terminated and (``discount="time"``) elapsed seconds."""
@@ -182,6 +191,7 @@ class MADDPGLoss(LossModule):
             a_next = torch.where(nxt.get(k.acting).squeeze(-1), out.get(k.action), -1)
             next_q = self._critic(nxt, a_next, self.target_value_network_params)
             done = td.get(("next", k.done))
+            terminated = td.get(("next", k.terminated))
             n = next_q.shape[-2]
             expand = (*done.shape[:-1], n, 1)
             # done: where a return stops (episode ends, and slice ends: the SliceSampler marks them
@@ -190,18 +200,23 @@ class MADDPGLoss(LossModule):
             slice_end = td.get(k.slice_end, None)  # the SliceSampler's batch_time layout marks it here
             if slice_end is not None:
                 done = done | slice_end.reshape(done.shape)
+            dead_end = ~nxt.get(k.acting).any(-2) & ~terminated  # (B, T, 1): no actor after it
+            before = torch.zeros_like(dead_end)
+            before[:, :-1] = dead_end[:, 1:]
+            done = done | before
             reward = td.get(("next", k.reward))
             if self.reward_scale != 1.0:
                 reward = reward * self.reward_scale
             est = {
                 ("next", *_EST_REWARD): reward,
                 ("next", *_EST_DONE): done.unsqueeze(-2).expand(expand),
-                ("next", *_EST_TERMINATED): td.get(("next", k.terminated)).unsqueeze(-2).expand(expand),
+                ("next", *_EST_TERMINATED): terminated.unsqueeze(-2).expand(expand),
             }
             if self.discount == "time":
                 est[_EST_STEPS] = td.get(("next", k.elapsed_s)).unsqueeze(-2).expand(expand)
             est_td = TensorDict(est, batch_size=td.batch_size, device=td.device)
-            return self.value_estimator.value_estimate(est_td, next_value=next_q)
+            next_q = next_q.masked_fill(dead_end.unsqueeze(-2), 0.0)  # never read: no NaN can leak
+            return self.value_estimator.value_estimate(est_td, next_value=next_q), ~dead_end.squeeze(-1)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         td = tensordict
@@ -217,7 +232,9 @@ class MADDPGLoss(LossModule):
         denom = w.sum().clamp_min(1.0)
 
         # Critic: Q_i(s, a) on the stored joint action (non-acting robots left out) vs the TD target.
-        target = self._target(td)
+        target, usable = self._target(td)
+        w_value = w * usable.reshape(*usable.shape, 1, 1).to(w.dtype)
+        denom_value = w_value.sum().clamp_min(1.0)
         a_taken = torch.where(acting.squeeze(-1), td.get(k.action), -1)
         q = self._critic(td, a_taken, self.value_network_params)
         err = q - target
@@ -225,7 +242,7 @@ class MADDPGLoss(LossModule):
             per = err.pow(2)
         else:
             per = torch.nn.functional.smooth_l1_loss(q, target, reduction="none")
-        loss_value = (per * w).sum() / denom
+        loss_value = (per * w_value).sum() / denom_value
 
         # Actor: straight-through Gumbel-softmax actions of the acting robots into the critics.
         out = self._actor_logits(td, self.actor_network_params, greedy=True)  # logits only: skip sampling
@@ -240,8 +257,8 @@ class MADDPGLoss(LossModule):
         with torch.no_grad():
             info = {
                 "q_mean": (q * w).sum() / denom,
-                "target_mean": (target * w).sum() / denom,
-                "td_error": ((err.abs()) * w).sum() / denom,
+                "target_mean": (target * w_value).sum() / denom_value,
+                "td_error": ((err.abs()) * w_value).sum() / denom_value,
                 "logit_reg": reg.detach(),
             }
         return TensorDict({"loss_actor": loss_actor, "loss_value": loss_value, **info}, batch_size=[])
