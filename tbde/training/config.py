@@ -52,6 +52,9 @@ class TrainerConfig:
     max_minutes: float | None = None  # wall-clock budget: stop (with a final checkpoint) when it is spent
     batch_size: int = 64  # transitions per update: batch_size / slice_len slices of slice_len steps
     slice_len: int = 8  # LSTM sequences sampled by the SliceSampler
+    # uniform: every stored step as likely (tbde.training.replay.UniformSliceSampler) | torchrl:
+    # TorchRL's SliceSampler (draws fragments uniformly: short ones and fragment ends are not)
+    slice_sampling: str = "uniform"
     buffer_size: int = 10000  # Table 1
     warmup_transitions: int = 512  # no update before the buffer holds this many
     updates_per_batch: int = 4  # gradient steps per collected batch
@@ -67,6 +70,7 @@ class TrainerConfig:
         need(self.batch_size >= 1, "trainer.batch_size", ">= 1", self.batch_size)
         need(1 <= self.slice_len <= self.batch_size and self.batch_size % self.slice_len == 0,
              "trainer.slice_len", f"a divisor of trainer.batch_size ({self.batch_size})", self.slice_len)
+        one_of("trainer.slice_sampling", self.slice_sampling, ("uniform", "torchrl"))
         need(self.buffer_size >= self.batch_size, "trainer.buffer_size",
              f">= trainer.batch_size ({self.batch_size})", self.buffer_size)
         need(self.warmup_transitions >= 0, "trainer.warmup_transitions", ">= 0", self.warmup_transitions)

@@ -79,7 +79,7 @@ class MADDPGLearner(_Learner):
         self._optimisers()
         t = cfg.trainer
         self.replay = make_replay_buffer(t.buffer_size, t.batch_size, t.slice_len, map_shape,
-                                         seed=cfg.seed + 1)
+                                         seed=cfg.seed + 1, sampling=t.slice_sampling)
         self.replay_rng = getattr(self.replay, "_rng", None)  # the sampler's torch.Generator
 
     def extend(self, batch) -> None:

@@ -6,11 +6,14 @@ stores them bit-packed (``PackMaps``: occupancy grids at 2 bits per cell, masks 
 what the policy recomputes (logits, embeddings, LSTM outputs), and unpacks on sample, so a
 10,000-transition buffer of the paper's setting fits in ~1.2 GB instead of ~5 GB.
 
-``make_replay_buffer`` samples ``(B, T)`` slices of one trajectory each with TorchRL's
+``make_replay_buffer`` samples ``(B, T)`` slices of one trajectory each with a TorchRL
 ``SliceSampler`` (``output_layout="batch_time"``: short slices are padded and flagged False in
 ``("collector", "mask")``; the first step of every slice is marked ``is_init`` so recurrent
 policies start from the stored state). Slices never cross a collector batch boundary
-(``("collector", "segment_end")``), so data from several workers interleaves safely.
+(``("collector", "segment_end")``), so data from several workers interleaves safely. By default
+(`UniformSliceSampler`) every stored step is equally likely to be sampled; ``sampling="torchrl"``
+keeps TorchRL's own draw (fewer padded steps, but short fragments and the ends of every fragment
+are drawn far from uniformly).
 """
 
 from __future__ import annotations
@@ -139,6 +142,34 @@ def mark_segments(data: TensorDictBase) -> TensorDictBase:
     return data.reshape(-1)
 
 
+SAMPLINGS = ("uniform", "torchrl")
+
+
+class UniformSliceSampler(SliceSampler):
+    """A `SliceSampler` under which every stored step is equally likely to be sampled.
+
+    TorchRL's draws a fragment (the steps between two end flags) uniformly, whatever its length,
+    then a start inside it: short fragments (the pieces of an episode cut at collector batch
+    ends) are oversampled, and the first and last steps of every fragment (an episode's start,
+    its final reward) are rarely covered. Here slices may overhang either end of a fragment
+    (``span=True``: they are cut there, the rest is padding), so each of a fragment's steps is
+    covered by the same number of starts, and fragments are drawn in proportion to their number
+    of starts per covered step, ``(L + s - 1) / s`` for length L and slice length s = min(L, T).
+    """
+
+    def __init__(self, **kwargs):
+        super().__init__(span=True, **kwargs)
+
+    def _sample_slices(self, lengths, start_idx, stop_idx, seq_length, num_slices, storage_length,
+                       traj_idx=None, *, storage):
+        if traj_idx is None:
+            s = lengths.clamp_max(seq_length).to(torch.float64)
+            weights = (lengths.to(torch.float64) + s - 1) / s
+            traj_idx = torch.multinomial(weights, num_slices, replacement=True, generator=self._rng)
+        return super()._sample_slices(lengths, start_idx, stop_idx, seq_length, num_slices, storage_length,
+                                      traj_idx=traj_idx, storage=storage)
+
+
 def make_replay_buffer(
     capacity: int,
     batch_size: int,
@@ -146,13 +177,17 @@ def make_replay_buffer(
     map_shape: tuple[int, int],
     device="cpu",
     seed: int | None = None,
+    sampling: str = "uniform",
 ) -> TensorDictReplayBuffer:
-    """``capacity`` transitions, batches of ``batch_size`` = slices of ``slice_len`` steps (B, T)."""
+    """``capacity`` transitions, batches of ``batch_size`` = slices of ``slice_len`` steps (B, T);
+    ``sampling``: ``"uniform"`` (`UniformSliceSampler`) or ``"torchrl"`` (TorchRL's `SliceSampler`)."""
     if capacity < 1:
         raise ValueError(f"replay capacity must be >= 1, got {capacity}")
     if slice_len < 1 or batch_size < slice_len or batch_size % slice_len:
         raise ValueError(f"batch_size ({batch_size}) must be a positive multiple of slice_len ({slice_len})")
-    sampler = SliceSampler(
+    if sampling not in SAMPLINGS:
+        raise ValueError(f"trainer.slice_sampling must be one of {SAMPLINGS}, got {sampling!r}")
+    sampler = (UniformSliceSampler if sampling == "uniform" else SliceSampler)(
         slice_len=slice_len,
         end_keys=[("next", "done"), SEGMENT_END],
         strict_length=False,
