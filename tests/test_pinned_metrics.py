@@ -20,7 +20,8 @@ from tbde.world import ExplorationWorld, WorldConfig, random_map
 
 # method: (time_s, distance_m, decisions) on random_map(7, size=96), 2 robots, 3 m LiDAR, 5 m comm, seed 11
 EPISODES = {
-    "assignment": (8.5, 17.0, 107),
+    # issue 14: small frontier clusters count before the team stops (it had stopped 0.1 s early, below 99 %)
+    "assignment": (8.6, 17.2, 107),
     "coordinated_utility": (8.5, 17.0, 108),
     "nearest_frontier": (8.6, 17.2, 105),
     "next_best_view": (13.1, 26.2, 113),
@@ -41,9 +42,10 @@ def test_env_rollout_is_pinned():
     maps = [random_map(s, size=40) for s in range(2)]
     env = ExplorationEnv(maps, WorldConfig(n_robots=2, sensor_range_m=1.5), seed=5, distances=True)
     td = env.rollout(30, MaskedRandomPolicy(seed=0), break_when_any_done=False)
-    assert float(td["next", "agents", "reward"].sum()) == pytest.approx(8.760005950927734, abs=1e-4)
+    # re-pinned for issue 14: with a 1.5 m LiDAR these episodes had stopped far below 99 % and called it done
+    assert float(td["next", "agents", "reward"].sum()) == pytest.approx(-417.20001220703125, abs=1e-4)
     distances = float(td["next", "agents", "observation", "target_distance"].sum())
-    assert distances == pytest.approx(1012.259033203125, rel=1e-6)
+    assert distances == pytest.approx(1983.542236328125, rel=1e-6)
 
 
 @pytest.fixture

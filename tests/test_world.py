@@ -223,7 +223,7 @@ def test_paper_pipeline_episodes_always_end(small_map):
         world = ExplorationWorld(small_map(seed),
                                  WorldConfig(frontier_pipeline="paper", max_time_s=120.0), seed=seed)
         m = run_episode(world, NearestFrontier())
-        assert m.completed or m.truncated
+        assert m.outcome in ("completed", "exhausted", "truncated")
         assert m.time_s <= 120.0
 
 

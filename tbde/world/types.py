@@ -18,6 +18,9 @@ class GoalError(ValueError):
     """A goal that the world cannot accept."""
 
 
+OUTCOMES = ("completed", "exhausted", "truncated", "running")
+
+
 @dataclass(frozen=True)
 class StepResult:
     """What one decision step did. Areas in m^2, times in s."""
@@ -27,8 +30,8 @@ class StepResult:
     repeat_area_m2: float
     elapsed_s: float
     decisions: int
-    completed: bool
-    terminated: bool
+    completed: bool  # the episode ended with the completion rule met
+    terminated: bool  # the episode ended with nothing left to explore (completed or exhausted)
     truncated: bool
     reward_terms: dict = field(default_factory=dict)
 
@@ -38,13 +41,23 @@ class EpisodeMetrics:
     time_s: float
     distance_m: float
     robot_distance_m: tuple[float, ...]
-    coverage: float  # explored fraction of the free space reachable from the starts
+    coverage: float  # explored fraction of the free space the team can reach or see (world/coverage.py)
     decisions: int
     overlap: float  # sum of the robots' own coverages minus 1
-    completed: bool
-    truncated: bool
+    completed: bool  # the completion rule was met
+    truncated: bool  # stopped by the time cap or a team that can no longer move
     progress_t: np.ndarray  # s, one entry per tick from 0
     progress_coverage: np.ndarray  # explored fraction at those times
+    exhausted: bool = False  # nothing reachable was left to see, but the completion rule is unmet
+
+    @property
+    def outcome(self) -> str:
+        """One of OUTCOMES: how the episode ended ("running" while it goes on)."""
+        if self.completed:
+            return "completed"
+        if self.exhausted:
+            return "exhausted"
+        return "truncated" if self.truncated else "running"
 
     def summary(self) -> dict:
         """The scalar metrics as a plain dict (for printing, CSV rows, logging)."""
@@ -56,7 +69,9 @@ class EpisodeMetrics:
             "decisions": self.decisions,
             "overlap": round(self.overlap, 5),
             "completed": self.completed,
+            "exhausted": self.exhausted,
             "truncated": self.truncated,
+            "outcome": self.outcome,
         }
 
 

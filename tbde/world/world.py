@@ -26,21 +26,19 @@ from tbde.world import dynamics as dyn
 from tbde.world import starts as placement
 from tbde.world.cells import FREE, OBSTACLE, UNKNOWN
 from tbde.world.config import WorldConfig
+from tbde.world.coverage import CoverageSpaces
 from tbde.world.frontiers import (
     FrontierTargets,
     frontier_cells_near,
-    frontier_mask,
-    frontier_targets,
     goal_is_live,
 )
-from tbde.world.lidar import flat_rays
+from tbde.world.incremental import WorldIndex
+from tbde.world.lidar import flat_rays, preorder_rays
 from tbde.world.maps import GridMap
 from tbde.world.planning import (
-    PathsFrom,
     Planner,
     disk_kernel,
     disk_offsets,
-    reachable_from,
     traversable_mask,
 )
 from tbde.world.queries import WorldQueries
@@ -56,6 +54,8 @@ class ExplorationWorld(WorldQueries):
     This file holds the simulation (reset, step, events, termination, reward); the read side (what
     each robot knows, the metrics) is `tbde.world.queries.WorldQueries`."""
 
+    _reference = False  # tests: compute frontiers and reachability from scratch (tbde/world/incremental.py)
+
     def __init__(self, grid: GridMap, config: WorldConfig | None = None, seed: int | None = None,
                  starts=None):
         self.grid = grid
@@ -67,6 +67,7 @@ class ExplorationWorld(WorldQueries):
         self.h, self.w = grid.shape
         self._truth = np.ascontiguousarray(grid.occupied, dtype=np.uint8)
         self._rays = flat_rays(config.sensor_range_m / res, self.w)
+        self._scan_rays = preorder_rays(config.sensor_range_m / res, self.w)
         radius = config.robot_radius_m / res
         self._clearance = disk_offsets(radius)
         self._clearance_kernel = disk_kernel(radius)
@@ -75,6 +76,7 @@ class ExplorationWorld(WorldQueries):
         self.max_time_s = config.time_cap_s(self.h * self.w * res * res)
         self._max_ticks = max(1, int(math.floor(self.max_time_s / config.dt_s + 1e-9)))
         self._planner = Planner(grid.shape)
+        self._index = WorldIndex(grid.shape, self.n, config.frontier_pipeline, radius, self._planner)
         self._seed = seed
         self._rng = np.random.default_rng(seed)
         self._label_ground_truth()
@@ -96,6 +98,7 @@ class ExplorationWorld(WorldQueries):
         self._truth_trav = traversable_mask(known, self._clearance_kernel)
         self._n_trav_labels, self._trav_labels = cv2.connectedComponents(self._truth_trav, connectivity=4)
         _, self._free_labels = cv2.connectedComponents((self._truth == 0).view(np.uint8), connectivity=4)
+        self._coverage = CoverageSpaces(self._truth, self._free_labels, self._trav_labels, self._rays)
 
     def _start_region(self) -> np.ndarray:
         return placement.start_region(self._n_trav_labels, self._trav_labels, self.n, self.grid.name,
@@ -131,7 +134,8 @@ class ExplorationWorld(WorldQueries):
         self._heard_cell = np.full((n, n), -1, dtype=np.int64)
         self._heard_goal = np.full((n, n), -1, dtype=np.int64)
         self._heard_tick = np.full((n, n), -1, dtype=np.int64)
-        self._visible = np.zeros(len(self._rays.nodes), dtype=np.uint8)
+        self._found = np.zeros(len(self._rays.cells), dtype=np.int64)
+        self._index.reset(self._maps, self._dead, self._global, self._global_dead, self._reference)
         self._last_scan = np.full((n, 2), -1, dtype=np.int64)  # (cell, step id) of the last scan
         self._seen = np.zeros(len(self._rays.cells), dtype=np.uint8)
         self._queue = np.zeros(self.config.min_frontier_size + 1, dtype=np.int64)
@@ -144,7 +148,11 @@ class ExplorationWorld(WorldQueries):
         self._witness_until = -1
         self._decisions = 0
         self._terminated = False
+        self._exhausted = False  # ended with nothing reachable left to see, the completion rule unmet
         self._truncated = False
+        # Frontier clusters smaller than this are ignored until none of the others is left;
+        # then every cluster counts (a short LiDAR leaves only small ones), see _check_done.
+        self._min_size = self.config.min_frontier_size
         self._asking: list[int] = []
         self._targets: dict[int, FrontierTargets] = {}
 
@@ -162,16 +170,11 @@ class ExplorationWorld(WorldQueries):
             cells = self._draw_starts()
         self._start = cells.astype(np.int64)
         self._path[:, 0] = self._start
-        # Coverage counts the free space connected to the starts (4-connected: the LiDAR
-        # cannot see through a diagonal squeeze, so neither can a robot explore past one).
-        labels = self._free_labels
-        self._reachable = np.isin(labels, np.unique(labels.ravel()[self._start]))
-        self._n_reachable = int(self._reachable.sum())
-        share = self.config.completion_coverage
-        self._covered_count = -1 if share is None else int(math.ceil(share * self._n_reachable - 1e-9))
+        # Coverage counts the free space the team can reach or see (tbde/world/coverage.py).
+        self._set_coverage_space(self._coverage.of_starts(self._start))
         self._started = True
         self._advance(first=True)
-        if 0 <= self._covered_count <= self._counters[3]:
+        if self._covered():
             self._finish()  # the start's scans already meet the completion rule
         else:
             self._collect_requests()
@@ -232,7 +235,7 @@ class ExplorationWorld(WorldQueries):
                 kind = {UNKNOWN: "unknown", OBSTACLE: "an obstacle"}[int(value)]
                 raise GoalError(f"goal for robot {robot} at {divmod(flat, self.w)} is {kind} in its map; "
                                 "a goal must be a known free cell")
-            if not self._targets[robot].paths.reachable.flat[flat]:
+            if not self._targets[robot].paths.can_reach(flat):
                 raise GoalError(f"goal for robot {robot} at {divmod(flat, self.w)} is not reachable from it")
             out[robot] = flat
         return out
@@ -266,23 +269,20 @@ class ExplorationWorld(WorldQueries):
         self._path_len[robot] = cells.size
         self._path_idx[robot] = 0
 
-    def _traversable(self, robot: int) -> np.ndarray:
-        return traversable_mask(self._maps[robot], self._clearance_kernel)
-
     def _advance(self, first: bool = False) -> int:
         t0 = time.perf_counter()
-        r = self._rays
+        r = self._scan_rays
         events, self._tick = dyn.advance(
             self._truth, self._maps, self._dead, self._own, self._global, self._global_dead, self._stamp,
             self._step_id, self._path, self._path_len, self._path_idx, self._seg_prog, self._goal,
             self._status, self._reason, self._distance, self._net,
             self._heard_cell, self._heard_goal, self._heard_tick,
-            r.reach, r.rows, r.cols, r.nodes, r.parents, r.side_a, r.side_b, r.cell_of, r.cells,
-            self._visible, self._seen, self._last_scan, self._clearance,
+            r.reach, r.rows, r.cols, r.nodes, r.side_a, r.side_b, r.cell_of, r.skip, r.cells,
+            self._found, self._seen, self._last_scan, self._clearance,
             self._comm2, self._step_cells, self.config.frontier_pipeline == "robust",
-            self.config.min_frontier_size, self._witness, self._witness_until,
+            self._min_size, self._witness, self._witness_until,
             self._tick, self._max_ticks, self._covered_count, first, self._progress, self._trail,
-            self._counters, self._queue,
+            self._counters, self._queue, self._index.dirty, self._index.tile_shift, self._index.margin,
         )
         self.timings["ticks"] += time.perf_counter() - t0
         return events
@@ -294,7 +294,7 @@ class ExplorationWorld(WorldQueries):
                 self._replan_blocked()
             if self.config.frontier_pipeline == "paper":
                 self._check_paper_goals()
-            if events & dyn.EV_COVERED:
+            if events & dyn.EV_COVERED and self._covered():
                 self._finish()
                 return
             if events & dyn.EV_CHECK and self._check_done():
@@ -306,9 +306,11 @@ class ExplorationWorld(WorldQueries):
             if self._asking:
                 return
             if events & dyn.EV_STALL and self._stalled():
-                if not self._check_done():
+                if self._check_done():
+                    return
+                if self._stalled():  # nobody was woken for the smaller clusters: stuck for good
                     self._truncate()
-                return
+                    return
 
     def _truncate(self) -> None:
         self._truncated = True
@@ -323,8 +325,8 @@ class ExplorationWorld(WorldQueries):
             robot = int(robot)
             self._reason[robot] = dyn.NO_REASON
             goal = int(self._goal[robot])
-            paths = PathsFrom(self._planner, self._traversable(robot), self._anchor(robot))
-            if paths.reachable.flat[goal]:
+            paths = self._index.paths(robot, self._anchor(robot))
+            if paths.can_reach(goal):
                 self._set_path(robot, paths.path_to(goal))
             else:
                 self._status[robot] = dyn.IDLE
@@ -341,7 +343,7 @@ class ExplorationWorld(WorldQueries):
         cluster = self._goal_cluster[robot]
         if cluster is None:
             return False
-        edges = frontier_mask(self._maps[robot], "paper", self._dead[robot])
+        edges = self._index.frontier_mask(robot)
         return bool(edges.flat[cluster].any())
 
     def _goal_live(self, robot: int) -> bool:
@@ -356,14 +358,7 @@ class ExplorationWorld(WorldQueries):
             robot = int(robot)
             if self._reason[robot] == dyn.REACHED and self._goal[robot] >= 0 and self._goal_live(robot):
                 self._mark_dead(robot)
-            t0 = time.perf_counter()
-            paths = PathsFrom(self._planner, self._traversable(robot), self._anchor(robot))
-            reachable = paths.reachable
-            t1 = time.perf_counter()
-            targets = frontier_targets(self._maps[robot], reachable, self.config.frontier_pipeline,
-                                       self.config.min_frontier_size, self._dead[robot], paths)
-            self.timings["planning"] += t1 - t0
-            self.timings["frontiers"] += time.perf_counter() - t1
+            targets = self._index.robot_targets(robot, self._anchor(robot), self._min_size)
             self._goal[robot] = -1
             if len(targets):
                 self._asking.append(robot)
@@ -384,15 +379,25 @@ class ExplorationWorld(WorldQueries):
         for j in members:
             self._dead[j].flat[cells] = 1
         self._global_dead.flat[cells] = 1
+        self._index.touch([*members, self.n], cells)
 
     def _check_done(self) -> bool:
-        """Exact check: is any frontier cluster of the global map reachable by some robot?"""
+        """Exact check: is any frontier cluster of the global map reachable by some robot?
+
+        When only clusters smaller than `min_frontier_size` are left, they count from now on and
+        the robots waiting for a target look again, so the team stops only when nothing
+        reachable is left to see."""
         t0 = time.perf_counter()
-        trav = traversable_mask(self._global, self._clearance_kernel)
-        reachable = reachable_from(trav, [self._anchor(robot) for robot in range(self.n)])
+        reachable = self._index.reach(self.n, [self._anchor(robot) for robot in range(self.n)])
         t1 = time.perf_counter()
-        targets = frontier_targets(self._global, reachable, self.config.frontier_pipeline,
-                                   self.config.min_frontier_size, self._global_dead)
+        targets = self._index.targets(self.n, reachable, self._min_size)
+        if not len(targets) and self._min_size > 1:
+            targets = self._index.targets(self.n, reachable, 1)
+            if len(targets):
+                self._min_size = 1
+                waiting = self._status == dyn.WAITING
+                self._status[waiting] = dyn.IDLE
+                self._reason[waiting] = dyn.MAP_CHANGED
         self.timings["planning"] += t1 - t0
         self.timings["frontiers"] += time.perf_counter() - t1
         if len(targets):
@@ -404,8 +409,27 @@ class ExplorationWorld(WorldQueries):
         self._finish()
         return True
 
+    def _set_coverage_space(self, space: np.ndarray) -> None:
+        self._reachable = space
+        self._n_reachable = int(space.sum())
+        share = self.config.completion_coverage
+        self._covered_count = -1 if share is None else int(math.ceil(share * self._n_reachable - 1e-9))
+
+    def _covered(self) -> bool:
+        """Is the completion rule met? What the team has seen is seeable by definition: a free
+        cell seen outside the precomputed space (its lines differ from the reversed ones by a
+        half-cell rounding) joins it before the rule is judged, so coverage never passes 1."""
+        if self._covered_count < 0:
+            return False
+        extra = (self._global == FREE) & ~self._reachable
+        if extra.any():
+            self._set_coverage_space(self._reachable | extra)
+        return self._covered_count <= self._counters[3]
+
     def _finish(self) -> None:
         self._terminated = True
+        # Nothing left to explore; without the completion rule met that is its own outcome.
+        self._exhausted = self._covered_count >= 0 and not self._covered()
         self._asking = []
         self._targets.clear()
 
@@ -420,6 +444,7 @@ class ExplorationWorld(WorldQueries):
         terms = reward_terms(cfg.reward, new, repeat, elapsed, decisions, self._terminated, *explored)
         return StepResult(
             reward=float(sum(terms.values())), new_area_m2=new, repeat_area_m2=repeat, elapsed_s=elapsed,
-            decisions=decisions, completed=self._terminated, terminated=self._terminated,
+            decisions=decisions, completed=self._terminated and not self._exhausted,
+            terminated=self._terminated,
             truncated=self._truncated, reward_terms=terms,
         )
