@@ -1,9 +1,16 @@
-"""Decision latency of the learned method at the paper's size: one robot's decision (its candidate
-tokens + one actor forward), one thread, 222 x 222 map, 12 m LiDAR.
+"""Decision latency of the learned method: one robot's decision (its observation, candidate tokens
+for the candidate model, and one policy forward), one thread, 222 x 222 maps, 12 m LiDAR; the
+episodes move on with nearest frontier, so every variant sees the same decisions.
 
     python bench/policy_latency.py                      # the shipped checkpoint
     python bench/policy_latency.py --checkpoint runs/train/<run>/checkpoints/last.pt
     python bench/policy_latency.py --method dme_drl     # DME-DRL (its sectors + CNN + LSTM)
+    python bench/policy_latency.py --model paper --inference reference,fast --decisions 500
+                                                        # the paper's pixel model (random weights)
+
+``--inference a,b``: the method's inference modes, timed interleaved on the same decisions (the
+order alternates); each one after the first is compared with it on the deciding robot's logits
+(max abs difference) and greedy action (agreement).
 """
 
 from __future__ import annotations
@@ -15,36 +22,93 @@ import time
 import numpy as np
 import torch
 
-from tbde.methods import NearestFrontier, make_method
+from tbde.envs.keys import ACTING, ACTION, LOGITS
+from tbde.methods import NearestFrontier, PolicyMethod, make_method
+from tbde.modules.config import ModelConfig
+from tbde.modules.factory import build_actor_critic, decides_in_turn
+from tbde.modules.inference import INFERENCE_MODES
 from tbde.world import ExplorationWorld, WorldConfig, random_map
+
+
+class Recorder:
+    """Wraps a method's policy: keeps the deciding robots' logits and actions of each forward."""
+
+    def __init__(self, policy):
+        self.policy, self.calls = policy, []
+
+    def __call__(self, td):
+        out = self.policy(td)
+        acting = out.get(ACTING).reshape(-1)
+        self.calls.append((out.get(LOGITS)[acting].clone(), out.get(ACTION)[acting].clone()))
+        return out
+
+    def __getattr__(self, name):  # modules(), in_keys, ... of the wrapped policy
+        return getattr(self.policy, name)
+
+
+def build(args, mode: str, paper_actor=None):
+    if paper_actor is not None:
+        turns = decides_in_turn(ModelConfig())
+        return PolicyMethod.from_policy(paper_actor, args.robots, (222, 222), turns=turns, inference=mode)
+    return make_method(args.method, checkpoint=args.checkpoint, inference=mode)
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--checkpoint", default=None)
     p.add_argument("--method", default="tbde_net", choices=["tbde_net", "dme_drl"])
+    p.add_argument("--model", default=None, choices=["paper"],
+                   help="paper: TBDE-Net at the paper's sizes (pixel head, a policy per robot), random init")
+    p.add_argument("--inference", default="fast", help=f"comma list of {list(INFERENCE_MODES)}")
     p.add_argument("--robots", type=int, default=2)
     p.add_argument("--decisions", type=int, default=60)
     p.add_argument("--threads", type=int, default=1)
     args = p.parse_args()
+    modes = args.inference.split(",")
     torch.set_num_threads(args.threads)
-    method = make_method(args.method, checkpoint=args.checkpoint)
-    world = ExplorationWorld(random_map(2_000_000), WorldConfig(n_robots=args.robots), seed=0)
-    world.reset()
-    method.reset(world.n)
+    paper_actor = None
+    if args.model == "paper":  # the paper's sizes and pixel head, random weights (no pixel checkpoint ships)
+        torch.manual_seed(0)
+        paper_actor = build_actor_critic(ModelConfig(), (222, 222), args.robots)[0].eval()
+    methods = [build(args, mode, paper_actor) for mode in modes]
+    for m in methods:
+        m.inference_policy = Recorder(m.inference_policy)
+    times: list[list[float]] = [[] for _ in modes]
+    cpu: list[list[float]] = [[] for _ in modes]  # this thread's CPU time: less noisy on a shared machine
     nf = NearestFrontier()
-    nf.reset(world.n)
-    times = []
-    while len(times) < args.decisions and not world.done:
-        t0 = time.perf_counter()
-        goals = method.goals(world)
-        times.append((time.perf_counter() - t0) / max(1, len(goals)))
-        world.step(nf.goals(world))  # move on with nearest frontier: the timing is the policy's alone
-    ms = np.array(times[3:]) * 1000  # the first calls compile numba kernels
-    print(json.dumps({"method": args.method, "map": 222, "robots": args.robots, "threads": args.threads,
-                      "decisions": len(ms),
-                      "ms_per_robot_decision_median": round(float(np.median(ms)), 2),
-                      "ms_p90": round(float(np.percentile(ms, 90)), 2)}))
+    episode = 0
+    while len(times[0]) < args.decisions:
+        world = ExplorationWorld(random_map(2_000_000 + episode), WorldConfig(n_robots=args.robots),
+                                 seed=episode)
+        world.reset()
+        for m in methods:
+            m.reset(world.n)
+        nf.reset(world.n)
+        while len(times[0]) < args.decisions and not world.done:
+            order = range(len(modes)) if len(times[0]) % 2 == 0 else reversed(range(len(modes)))
+            for k in order:
+                t0, c0 = time.perf_counter(), time.thread_time()
+                goals = methods[k].goals(world)
+                times[k].append((time.perf_counter() - t0) / max(1, len(goals)))
+                cpu[k].append((time.thread_time() - c0) / max(1, len(goals)))
+            world.step(nf.goals(world))  # move on with nearest frontier: the timing is the policy's alone
+        episode += 1
+    res = {"method": args.model or args.method, "map": 222, "robots": args.robots, "threads": args.threads,
+           "decisions": len(times[0]) - 3}
+    for mode, ts, cs in zip(modes, times, cpu, strict=True):
+        ms, cpu_ms = np.array(ts[3:]) * 1000, np.array(cs[3:]) * 1000  # the first calls compile numba kernels
+        res[mode] = {"ms_per_robot_decision_median": round(float(np.median(ms)), 2),
+                     "ms_p90": round(float(np.percentile(ms, 90)), 2),
+                     "cpu_ms_median": round(float(np.median(cpu_ms)), 2)}
+    ref = methods[0].inference_policy.calls
+    for mode, m in zip(modes[1:], methods[1:], strict=True):
+        diffs = [float((a[0] - b[0]).abs().max()) for a, b in zip(ref, m.inference_policy.calls, strict=True)]
+        agree = [bool((a[1] == b[1]).all()) for a, b in zip(ref, m.inference_policy.calls, strict=True)]
+        res[mode] |= {f"logits_max_abs_diff_vs_{modes[0]}": float(f"{max(diffs):.3g}"),
+                      "logits_max_abs": float(f"{max(float(a[0].abs().max()) for a in ref):.3g}"),
+                      f"greedy_action_agreement_vs_{modes[0]}": round(float(np.mean(agree)), 4),
+                      "robot_decisions_compared": len(agree)}
+    print(json.dumps(res))
 
 
 if __name__ == "__main__":

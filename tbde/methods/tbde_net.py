@@ -6,6 +6,11 @@ or a sample with ``greedy=False``. With ``model.turns`` (the default) the robots
 each seeing the goals that teammates in contact chose before it, as in the training env's turns;
 otherwise all at once (the paper). Each robot's policy sees only its own view, and an LSTM's state
 advances only on the robot's own decisions.
+
+``inference="fast"`` (the default) runs the forward through `tbde.modules.inference.fast_inference`:
+only the deciding robots' networks and exact shortcuts (the same logits to float32 rounding, the same
+weights); ``"reference"`` runs the forward as trained; ``"int8"`` runs the shortcuts on a copy of the
+policy with int8 weights in its large linears (`quantize_int8`; close, not exact).
 """
 
 from __future__ import annotations
@@ -15,14 +20,16 @@ import pathlib
 import torch
 from tensordict.nn import InteractionType, set_interaction_type
 
-from tbde.envs.keys import ACTION, IS_INIT, RECURRENT_C, RECURRENT_H, next_key
+from tbde.envs.keys import ACTING, ACTION, IS_INIT, RECURRENT_C, RECURRENT_H, next_key
 from tbde.envs.observation import observation_tensordict, observe
 from tbde.methods.base import Method
 from tbde.modules.checkpoint import load_policy
 from tbde.modules.factory import decides_in_turn, env_candidates, model_config, runs_any_size
+from tbde.modules.inference import INFERENCE_MODES, inference_context, quantize_int8
 from tbde.modules.memory import find_lstm
 from tbde.modules.policy import policy_sectors, uses_distances
 from tbde.world.candidates import CandidateBuilder
+from tbde.world.config import one_of
 from tbde.world.world import ExplorationWorld
 
 #: The checkpoint shipped with the package (the paper's world, teams of 2 to 4; docs/results.md).
@@ -39,7 +46,9 @@ class PolicyMethod(Method):
     #: The action heads this method runs (a checkpoint of another model is refused).
     action_heads = ("map", "candidates")
 
-    def __init__(self, checkpoint: str | None = None, greedy: bool = True, device: str = "cpu"):
+    def __init__(self, checkpoint: str | None = None, greedy: bool = True, device: str = "cpu",
+                 inference: str = "fast"):
+        one_of("method.inference", inference, INFERENCE_MODES)
         if checkpoint is None:
             if not self.shipped.is_file():
                 raise ValueError(f"method {self.name} needs checkpoint=<path> (a tbde-train checkpoint); the "
@@ -54,18 +63,22 @@ class PolicyMethod(Method):
                              f"{list(self.action_heads)}" + (" (use method dme_drl)" if head == "directions"
                                                               else ""))
         self._setup(policy, int(meta["n_agents"]), tuple(meta["map_shape"]), greedy, device,
-                    env_candidates(meta["model"]), decides_in_turn(meta["model"]))
+                    env_candidates(meta["model"]), decides_in_turn(meta["model"]), inference)
 
     @classmethod
     def from_policy(cls, policy, n_agents: int, map_shape: tuple[int, int], greedy: bool = True,
-                    device: str = "cpu", candidates: int = 0, turns: bool = True) -> PolicyMethod:
+                    device: str = "cpu", candidates: int = 0, turns: bool = True,
+                    inference: str = "fast") -> PolicyMethod:
+        one_of("method.inference", inference, INFERENCE_MODES)
         self = cls.__new__(cls)
-        self._setup(policy, int(n_agents), tuple(map_shape), greedy, device, candidates, turns)
+        self._setup(policy, int(n_agents), tuple(map_shape), greedy, device, candidates, turns, inference)
         return self
 
     def _setup(self, policy, n_agents: int, map_shape: tuple[int, int], greedy: bool, device: str,
-               candidates: int, turns: bool) -> None:
+               candidates: int, turns: bool, inference: str = "fast") -> None:
         self.turns = bool(turns)
+        self.inference = inference
+        self.inference_policy = quantize_int8(policy) if inference == "int8" else policy  # the module run
         self.policy, self.n_agents, self.map_shape = policy, n_agents, map_shape
         self.candidates = candidates  # the candidate policy's tokens per robot (0: the pixel head)
         self.sectors = policy_sectors(policy)  # DME-DRL's direction sectors (0: none)
@@ -116,8 +129,10 @@ class PolicyMethod(Method):
             td.set(RECURRENT_C, self._state[1])
         td.set(IS_INIT, torch.tensor([self._first], device=self.device))
         kind = InteractionType.DETERMINISTIC if self.greedy else InteractionType.RANDOM
-        with torch.no_grad(), set_interaction_type(kind):
-            out = self.policy(td)
+        acting = td.get(ACTING).reshape(-1).nonzero().reshape(-1).tolist()  # the others' outputs are unused
+        net = self.inference_policy
+        with torch.no_grad(), set_interaction_type(kind), inference_context(net, self.inference, acting):
+            out = net(td)
         if self._state is not None:
             self._state = (out.get(next_key(RECURRENT_H)), out.get(next_key(RECURRENT_C)))
         self._first = False

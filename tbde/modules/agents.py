@@ -14,7 +14,12 @@ class AgentStack(nn.Module):
     ``make()`` builds one copy; there are ``n_agents`` copies, or one when ``shared``. The input
     is (..., n, *feature) with ``feature_dims`` trailing feature dims; the agent dim is the one
     just before them. Output: (..., n, *out_feature). A shared copy runs once on the whole batch.
+
+    ``active`` (set only by ``tbde.modules.inference.fast_inference``, never in training): the
+    agents whose outputs are used; only their rows run and the others' outputs are zeros.
     """
+
+    active: tuple[int, ...] | None = None
 
     def __init__(self, make: Callable[[], nn.Module], n_agents: int, shared: bool, feature_dims: int):
         super().__init__()
@@ -30,9 +35,11 @@ class AgentStack(nn.Module):
 
     def forward(self, x: torch.Tensor, *extra: torch.Tensor) -> torch.Tensor:
         """``extra`` inputs (any feature dims) share ``x``'s leading dims, agent dim included."""
+        d = x.dim() - self.feature_dims - 1
+        if self.active is not None:
+            return self._active_only(d, x, *extra)
         if self.shared:
             return self.copies[0](x, *extra)
-        d = x.dim() - self.feature_dims - 1
         if d < 0 or x.shape[d] != self.n_agents:
             raise ValueError(
                 f"expected an agent dim of size {self.n_agents} before {self.feature_dims} "
@@ -41,3 +48,17 @@ class AgentStack(nn.Module):
         # unbind: one backward op (a stack) instead of n full-size zero-filled select gradients
         parts = zip(*(t.unbind(d) for t in (x, *extra)), strict=True)
         return torch.stack([m(*xi) for m, xi in zip(self.copies, parts, strict=True)], dim=d)
+
+    def _active_only(self, d: int, *inputs: torch.Tensor) -> torch.Tensor:
+        """The outputs of the ``active`` agents' rows, zeros for the others."""
+        n = inputs[0].shape[d]
+        if self.shared:
+            rows = torch.tensor(self.active, device=inputs[0].device)
+            y = self.copies[0](*(t.index_select(d, rows) for t in inputs))
+            return y.new_zeros(*y.shape[:d], n, *y.shape[d + 1:]).index_copy(d, rows, y)
+        if n != self.n_agents:
+            raise ValueError(f"expected an agent dim of size {self.n_agents}, got {tuple(inputs[0].shape)}")
+        parts = list(zip(*(t.unbind(d) for t in inputs), strict=True))
+        ys = {i: self.copies[i](*parts[i]) for i in self.active}
+        zero = torch.zeros_like(next(iter(ys.values())))
+        return torch.stack([ys.get(i, zero) for i in range(n)], dim=d)

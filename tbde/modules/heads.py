@@ -5,9 +5,14 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 from torch import nn
+from torch.utils.weak import WeakIdKeyDictionary
 
 from tbde.modules.agents import AgentStack
 from tbde.modules.channels import PolicyChannels
+
+#: weight -> transposed copy, for ``MapHead._linear_t``; outside the module, so nothing is saved or
+#: pickled with it, and gone with the weight.
+_TRANSPOSED = WeakIdKeyDictionary()
 
 
 class MapHead(nn.Module):
@@ -21,7 +26,12 @@ class MapHead(nn.Module):
     input layers ``forward(x, layers)`` (..., skip_channels, H, W), so a cell's logit can depend
     on what lies at that cell (e.g. its path length) without a map-sized linear decoder. The
     weights on the input layers start at zero (the untrained head is the deconvolution's alone).
+
+    ``channels_last`` (set only by ``tbde.modules.inference.fast_inference``): the convolutions
+    run on channels-last activations, the layout oneDNN's CPU kernels want (no reorder per call).
     """
+
+    channels_last: bool = False
 
     def __init__(
         self,
@@ -53,16 +63,48 @@ class MapHead(nn.Module):
             layers.append(nn.Conv2d(c, 1, conv_kernel, 1))
             self.net = nn.Sequential(*layers)
 
+    def _linear_t(self, x: torch.Tensor) -> torch.Tensor:
+        """``self.linear(x)`` from a transposed copy of the weight, kept until the weight changes:
+        for a single row, (1, K) @ (K, N) streams the weight faster than F.linear's layout."""
+        w = self.linear.weight
+        key = (w.data_ptr(), w._version)  # an optimiser step or a load bumps the version
+        hit = _TRANSPOSED.get(w)
+        if hit is None or hit[0] != key:
+            hit = _TRANSPOSED[w] = (key, w.detach().t().contiguous())
+        return torch.addmm(self.linear.bias, x, hit[1])
+
     def forward(self, x: torch.Tensor, layers: torch.Tensor | None = None) -> torch.Tensor:
         lead = x.shape[:-1]
-        y = self.linear(x.reshape(-1, x.shape[-1])).reshape(-1, *self.seed_shape)
-        y = self.net(y)
+        x = x.reshape(-1, x.shape[-1])
+        if self.channels_last:
+            y = self._linear_t(x) if type(self.linear) is nn.Linear else self.linear(x)  # int8: as is
+            y = _channels_last(self.net, y.reshape(-1, *self.seed_shape))
+        else:
+            y = self.net(self.linear(x).reshape(-1, *self.seed_shape))
         y = F.interpolate(y, size=self.map_size, mode="bilinear", align_corners=False)
         if self.skip_channels:
             if layers is None:
                 raise ValueError("this MapHead has a skip connection: pass the input layers")
             y = self.out(torch.cat([y, layers.reshape(-1, *layers.shape[-3:])], dim=-3))
         return y.reshape(*lead, self.map_size[0] * self.map_size[1])
+
+
+def _channels_last(net: nn.Sequential, y: torch.Tensor) -> torch.Tensor:
+    """``net(y)`` with activations and (copied) conv weights channels-last: the same sums, with no
+    per-call reorder of the activations inside oneDNN."""
+    cl = torch.channels_last
+    y = y.contiguous(memory_format=cl)
+    for m in net:
+        if isinstance(m, nn.ConvTranspose2d):
+            y = F.conv_transpose2d(y, m.weight.contiguous(memory_format=cl), m.bias, m.stride, m.padding,
+                                   m.output_padding, m.groups, m.dilation)
+        elif isinstance(m, nn.Conv2d):
+            y = m._conv_forward(y, m.weight.contiguous(memory_format=cl), m.bias)
+        elif type(m) is nn.ReLU:
+            y = y.relu_()  # y is this function's own temporary
+        else:
+            y = m(y)
+    return y
 
 
 class SkipHead(nn.Module):

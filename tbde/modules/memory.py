@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torch import nn
@@ -29,6 +30,7 @@ class AgentLSTM(TensorDictModuleBase):
     """
 
     _owns_tensordict_primers = True  # get_primers_from_module: use ours, not the inner module's
+    active: tuple[int, ...] | None = None  # as AgentStack.active (tbde.modules.inference)
 
     def __init__(self, input_size: int, hidden_size: int, in_key=EMBEDDING, out_key=MEMORY,
                  n_agents: int | None = None, shared: bool = False):
@@ -57,16 +59,33 @@ class AgentLSTM(TensorDictModuleBase):
         return self.lstms[0]
 
     def _cell(self, x: torch.Tensor, h: torch.Tensor, c: torch.Tensor):
-        """One step of every robot's LSTM: x (..., n, F), h / c (..., n, 1, H) -> y, h', c'."""
+        """One step of every robot's LSTM: x (..., n, F), h / c (..., n, 1, H) -> y, h', c'.
+        With ``active`` set (inference only), the other robots' cells are skipped: y 0, h and c kept."""
+        if self.active is None:
+            return self._step(list(self.lstms), x, h, c)
+        rows = torch.tensor(self.active, device=x.device)
+        lstms = list(self.lstms) if len(self.lstms) == 1 else [self.lstms[i] for i in self.active]
+        y, h1, c1 = self._step(lstms, x.index_select(-2, rows), h.index_select(-3, rows),
+                               c.index_select(-3, rows))
+        y = y.new_zeros(*x.shape[:-1], y.shape[-1]).index_copy(-2, rows, y)
+        return y, h.index_copy(-3, rows, h1), c.index_copy(-3, rows, c1)
+
+    def _step(self, lstms: list, x: torch.Tensor, h: torch.Tensor, c: torch.Tensor):
+        """``_cell`` for the robots of ``x`` (..., k, F): one LSTM for all, or one per robot."""
         lead, n = x.shape[:-2], x.shape[-2]
         outs = []
-        groups = [slice(None)] if len(self.lstms) == 1 else [slice(i, i + 1) for i in range(n)]
-        for m, g in zip(self.lstms, groups, strict=True):
+        groups = [slice(None)] if len(lstms) == 1 else [slice(i, i + 1) for i in range(n)]
+        for m, g in zip(lstms, groups, strict=True):
             xi, hi, ci = x[..., g, :], h[..., g, :, :], c[..., g, :, :]
             k = xi.shape[-2]
-            y, (h1, c1) = m.lstm(xi.reshape(-1, 1, xi.shape[-1]),
-                                 (hi.reshape(-1, 1, self.hidden_size).transpose(0, 1).contiguous(),
-                                  ci.reshape(-1, 1, self.hidden_size).transpose(0, 1).contiguous()))
+            if self.active is not None:  # inference: the cell by hand, cheaper for one step
+                hidden = self.hidden_size
+                y, (h1, c1) = _lstm_step(m.lstm, xi.reshape(-1, 1, xi.shape[-1]), hi.reshape(1, -1, hidden),
+                                         ci.reshape(1, -1, hidden))
+            else:
+                y, (h1, c1) = m.lstm(xi.reshape(-1, 1, xi.shape[-1]),
+                                     (hi.reshape(-1, 1, self.hidden_size).transpose(0, 1).contiguous(),
+                                      ci.reshape(-1, 1, self.hidden_size).transpose(0, 1).contiguous()))
             shape = (*lead, k, 1, self.hidden_size)
             outs.append((y.reshape(*lead, k, self.hidden_size), h1.transpose(0, 1).reshape(shape),
                          c1.transpose(0, 1).reshape(shape)))
@@ -136,6 +155,17 @@ class AgentLSTM(TensorDictModuleBase):
         # The agents group keeps its (n,) shape: a shapeless nested spec would flatten the env's
         # "agents" Composite to shape () when the primer merges into the observation spec.
         return TensorDictPrimer(Composite({AGENTS: Composite(specs, shape=(n,))}), expand_specs=True)
+
+
+def _lstm_step(lstm: nn.LSTM, x: torch.Tensor, h: torch.Tensor, c: torch.Tensor):
+    """``lstm(x, (h, c))`` for one step (x (B, 1, F), h / c (1, B, H)) of a one-layer LSTM, by its
+    equations (PyTorch's gate order i, f, g, o)."""
+    gates = (F.linear(x[:, 0], lstm.weight_ih_l0, lstm.bias_ih_l0)
+             + F.linear(h[0], lstm.weight_hh_l0, lstm.bias_hh_l0))
+    i, f, g, o = gates.chunk(4, -1)
+    c1 = torch.sigmoid(f) * c[0] + torch.sigmoid(i) * torch.tanh(g)
+    h1 = torch.sigmoid(o) * torch.tanh(c1)
+    return h1.unsqueeze(1), (h1.unsqueeze(0), c1.unsqueeze(0))
 
 
 def find_lstm(policy: nn.Module) -> AgentLSTM | None:

@@ -35,7 +35,15 @@ class TransformerMFE(nn.Module):
     **pre-norm**: LayerNorm before attention / feed-forward, ReLU, ff width 4 * d_model) and a
     final LayerNorm. ``pool="mean"`` (default) averages the grid*grid tokens -> (..., d_model);
     ``pool="flatten"`` concatenates them -> (..., grid*grid*d_model).
+
+    ``sparse_embed`` (set only by ``tbde.modules.inference.fast_inference``): the patch layer
+    multiplies the dense channels as one block and adds the weight columns of the nonzero cells
+    of the sparse ones (a cell or a few targets): the same sums, reading 2-3 of 7 channels' weights.
     """
+
+    sparse_embed: bool = False
+    #: A channel whose nonzero entries are at most this share of its cells is gathered.
+    sparse_share = 0.01
 
     def __init__(
         self,
@@ -85,6 +93,31 @@ class TransformerMFE(nn.Module):
         x, lead = flatten_lead(x, 3)
         if tuple(x.shape[-2:]) != self.map_size or x.shape[-3] != self.in_channels:
             raise ValueError(f"expected (..., {self.in_channels}, {self.map_size}), got {tuple(x.shape)}")
-        tokens = self.encoder(self.embed(self.patches(x)) + self.pos)
+        p = self.patches(x)
+        tokens = self.encoder((self._embed_sparse(p) if self.sparse_embed else self.embed(p)) + self.pos)
         out = tokens.mean(1) if self.pool == "mean" else tokens.flatten(1)
         return out.reshape(*lead, self.out_dim)
+
+    def _embed_sparse(self, p: torch.Tensor) -> torch.Tensor:
+        """``self.embed(p)`` for p (B, T, C*ph*pw): runs of dense channels by matmul on column blocks
+        of the weight (views, no copy), sparse channels by the weight columns of their nonzero cells."""
+        b, t, k = p.shape
+        x = p.reshape(b * t, k)
+        w, area = self.embed.weight, self.ph * self.pw
+        nonzero = x.reshape(b * t, self.in_channels, area) != 0
+        dense = (nonzero.sum((0, 2)) > self.sparse_share * b * t * area).tolist()
+        out = self.embed.bias.expand(b * t, -1).clone()
+        start = None
+        for c, is_dense in enumerate(dense + [False]):
+            if is_dense and start is None:
+                start = c
+            elif not is_dense and start is not None:
+                cols = slice(start * area, c * area)
+                out.addmm_(x[:, cols], w[:, cols].t())
+                start = None
+        sparse = [c for c, is_dense in enumerate(dense) if not is_dense]
+        if sparse:
+            rows, ch, cell = nonzero[:, sparse].nonzero(as_tuple=True)
+            cols = torch.tensor(sparse, device=x.device)[ch] * area + cell
+            out.index_add_(0, rows, w.t()[cols] * x[rows, cols].unsqueeze(-1))
+        return out.reshape(b, t, -1)
