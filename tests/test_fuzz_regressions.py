@@ -1,0 +1,56 @@
+"""Cases bench/fuzz.py found, minimised (one robot, nearest frontier, default reward and comm), each run
+through the fuzz harness's checks. The `fuzz_seed` is the case's seed in ``bench/fuzz.py --replay``."""
+
+from __future__ import annotations
+
+import math
+import pathlib
+import sys
+
+import pytest
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "bench"))
+
+import fuzz  # noqa: E402
+
+
+def _case(fuzz_seed: int, world_seed: int, map_spec: dict, **config) -> dict:
+    config = {"n_robots": 1, "comm_range_m": math.inf, "completion_coverage": 0.99,
+              "frontier_pipeline": "robust", **config}
+    return {"seed": fuzz_seed, "world_seed": world_seed, "map": map_spec, "config": config,
+            "method": {"name": "nearest_frontier", "params": {}}}
+
+
+#: A robot plans through cells whose clearance disk holds cells it has not seen (unknown counts as free)
+#: and checks its path only after each tick's scan, so it can end a tick nearer than its radius to an
+#: obstacle: a LiDAR that does not reach one cell past the robot's radius (451, 297), or a step per tick
+#: that carries the robot round a corner it could not see behind (221: 21 cells a tick).
+UNSEEN_CLEARANCE = {
+    451: _case(451, 299548237, {"kind": "image", "seed": 409600247, "resolution": 0.1, "pattern": "noise",
+                                "format": "png_rgb", "negate": True, "unknown": 0.006, "size": [70, 31],
+                                "density": 0.108, "blur": 1.064, "wall": True},
+               sensor_range_m=0.308, speed_mps=0.378, robot_radius_m=0.228, dt_s=0.05, min_frontier_size=6),
+    297: _case(297, 923427380, {"kind": "noise", "seed": 591422788, "resolution": 0.1, "size": [28, 21],
+                                "density": 0.409, "blur": 3.251, "wall": True},
+               sensor_range_m=0.389, speed_mps=1.233, robot_radius_m=0.201, dt_s=0.332),
+    221: _case(221, 171205467, {"kind": "image", "seed": 563900423, "resolution": 0.05, "pattern": "paper",
+                                "format": "yaml", "negate": False, "unknown": 0.01, "size": [108, 108],
+                                "n_obstacles": 11},
+               sensor_range_m=3.178, speed_mps=2.49, robot_radius_m=0.122, dt_s=0.424),
+}
+
+
+@pytest.mark.xfail(strict=True, reason="the world's clearance treats unseen cells as free: a robot can end "
+                   "a tick nearer than its radius to an obstacle it had not seen")
+@pytest.mark.parametrize("fuzz_seed", sorted(UNSEEN_CLEARANCE))
+def test_robot_never_stands_nearer_than_its_radius_to_an_obstacle(fuzz_seed):
+    result = fuzz.run_case(UNSEEN_CLEARANCE[fuzz_seed])
+    assert result["status"] == "ok", result
+
+
+def test_the_same_cases_break_no_other_invariant():
+    """Past the clearance, the world holds up on these cases to the end of the episode: maps agree with the
+    truth, nothing known is forgotten, no robot on an obstacle, the time cap holds, reruns are identical."""
+    for case in UNSEEN_CLEARANCE.values():
+        result = fuzz.run_case(case, rerun=True, ignore={"robot_does_not_fit"})
+        assert result["status"] == "ok" and result["ignored"]["robot_does_not_fit"] >= 1, result
