@@ -4,6 +4,8 @@
 #   tbde-eval protocol=paper workers=2         the paper's protocol: 100 maps x 10 runs x teams 2,3,4 x 5,8 m
 #   tbde-eval maps=/path/to/floorplans         every image / ROS yaml in a folder instead of random maps
 #   tbde-eval method=assignment method.utility=cluster     a method with its settings, added to the sweep
+#   tbde-eval launcher=ray ray.num_cpus=8        episodes as Ray tasks on a local Ray instance of 8 CPUs
+#   tbde-eval launcher=ray ray.address=auto      ... on a running Ray cluster (docs/cluster.md)
 #   tbde-eval methods=[tbde_net,nearest_frontier,random_frontier] checkpoint=runs/train/<run>/checkpoints/best.pt \
 #             team_sizes=[2] map_size=64 env.sensor_range_m=3 baselines=[random_frontier,nearest_frontier]
 defaults:

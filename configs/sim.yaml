@@ -5,6 +5,7 @@
 #   tbde-sim maps=random n_maps=20 runs=2      the paper's random maps
 #   tbde-sim sim.physics.robot.max_speed_mps=0.5 sim.comm_range_m=8 sim.odometry_noise=0.02
 #   tbde-sim checkpoint=runs/train/<run>/checkpoints/best.pt video=episode.mp4   (.mp4: pip install "tbde[video]")
+#   tbde-sim launcher=ray ray.address=auto       episodes as Ray tasks on a running Ray cluster (docs/cluster.md)
 defaults:
   - sim_schema
   - _self_

@@ -119,22 +119,26 @@ def test_an_interrupted_sweep_resumes_without_repeating_or_losing_episodes(tmp_p
 
 def test_one_sweep_at_a_time_per_folder(tmp_path, small_sweep, monkeypatch):
     """A second tbde-eval on a folder another one is writing is refused (their appends would
-    duplicate rows); a lock left by a killed process is taken over; the lock goes with the run."""
-    import subprocess
-    import sys
-
-    live = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    duplicate rows); the lock file a killed process leaves holds no lock; the lock goes with the run."""
+    holder = ("import fcntl, os, sys, time\n"
+              "fd = os.open(sys.argv[1], os.O_CREAT | os.O_RDWR)\n"
+              "fcntl.lockf(fd, fcntl.LOCK_EX)\n"
+              "os.write(fd, str(os.getpid()).encode())\n"
+              "print('held', flush=True)\n"
+              "time.sleep(60)\n")
+    live = subprocess.Popen([sys.executable, "-c", holder, str(tmp_path / ".lock")], stdout=subprocess.PIPE,
+                            text=True)
     try:
-        (tmp_path / ".lock").write_text(str(live.pid))
+        assert live.stdout.readline().strip() == "held"
         with pytest.raises(SweepError, match=f"another tbde-eval \\(pid {live.pid}\\)"):
             run_sweep(small_sweep(runs=1), tmp_path, progress=False)
         assert not (tmp_path / "results.csv").exists() or not rows_of(tmp_path / "results.csv")
     finally:
-        live.kill()
+        live.kill()  # kill -9: its lock file stays, with its pid in it
         live.wait()
-    (tmp_path / ".lock").write_text(str(live.pid))  # its process is gone now: a stale lock
+    assert (tmp_path / ".lock").read_text() == str(live.pid)
     monkeypatch.setattr(sweep_mod, "run_task", lambda sw, t: (_ for _ in ()).throw(KeyboardInterrupt))
-    with pytest.raises(KeyboardInterrupt):  # the run starts (the stale lock is taken over) ...
+    with pytest.raises(KeyboardInterrupt):  # the run starts (the stale lock file is free) ...
         run_sweep(small_sweep(runs=1), tmp_path, progress=False)
     assert not (tmp_path / ".lock").exists()  # ... and an interrupted run leaves no lock behind
 

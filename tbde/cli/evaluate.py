@@ -59,7 +59,8 @@ def main(cfg: DictConfig) -> None:
         out = pathlib.Path(typed.out) if typed.out else pathlib.Path(HydraConfig.get().runtime.output_dir)
         sweep = build_sweep(typed)
         baselines = check_baselines(typed.baselines, sweep.methods)
-        rows = run_sweep(sweep, out, workers=typed.workers, progress=typed.progress)
+        rows = run_sweep(sweep, out, workers=typed.workers, progress=typed.progress, launcher=typed.launcher,
+                         ray=typed.ray)
     except (SweepError, ValueError) as err:
         print(f"tbde-eval: {err}", file=sys.stderr)
         sys.exit(2)

@@ -50,7 +50,8 @@ def main(cfg: DictConfig) -> None:
         if typed.video:
             check_video_path(out / typed.video)
         sweep = build_sweep(typed)
-        run_sim_sweep(sweep, out, workers=typed.workers, progress=typed.progress)
+        run_sim_sweep(sweep, out, workers=typed.workers, progress=typed.progress, launcher=typed.launcher,
+                      ray=typed.ray)
         rows = read_rows(out / "results.csv", COLUMNS)
         (out / "table3.md").write_text(table3_markdown(rows, typed.baseline) + "\n")
         files = [out / "results.csv", out / "table3.md"]

@@ -2,11 +2,34 @@
 
 from __future__ import annotations
 
+import importlib.util
 from dataclasses import dataclass, field
 from typing import Any
 
 from tbde.evaluation.video import check_video_path
-from tbde.world.config import WorldConfig, need
+from tbde.world.config import ConfigError, WorldConfig, need, one_of
+
+#: where the episodes of tbde-eval and tbde-sim run: this machine (``workers=`` processes) or Ray tasks
+LAUNCHERS = ("local", "ray")
+
+
+@dataclass
+class RayConfig:
+    """``launcher=ray``: a cluster's address, or the size of a local Ray instance started for the sweep."""
+
+    address: str | None = None  # None: a new local Ray instance; "auto" or "<head ip>:6379": a cluster
+    num_cpus: int | None = None  # CPUs of the local instance (None: all of this machine's)
+
+
+def check_launcher(launcher: str, ray: RayConfig) -> None:
+    """Fail early on a launcher that cannot run: an unknown name, clashing Ray settings, Ray not installed."""
+    one_of("launcher", launcher, LAUNCHERS)
+    need(ray.num_cpus is None or (isinstance(ray.num_cpus, int) and ray.num_cpus >= 1), "ray.num_cpus",
+         "null or an integer >= 1", ray.num_cpus)
+    need(ray.address is None or ray.num_cpus is None, "ray.num_cpus",
+         "null when ray.address names a running cluster (its CPUs are set by ray start)", ray.num_cpus)
+    if launcher == "ray" and importlib.util.find_spec("ray") is None:
+        raise ConfigError('launcher=ray needs Ray, which is not installed: pip install "tbde[ray]"')
 
 
 @dataclass
@@ -39,12 +62,15 @@ class EvalConfig:
     # several learned policies side by side: each "<label>:<checkpoint>" adds method tbde_net:<label>
     # (dme_drl:<label> for a DME-DRL checkpoint)
     checkpoints: list[str] = field(default_factory=list)
-    workers: int = 2  # processes
+    workers: int = 2  # processes of launcher=local (1: episodes in this process)
+    launcher: str = "local"  # local: this machine; ray: Ray tasks, one CPU each (docs/cluster.md)
+    ray: RayConfig = field(default_factory=RayConfig)
     out: str | None = None  # None: Hydra's run folder; an existing folder resumes its sweep
     progress: bool = True
     env: WorldConfig = field(default_factory=WorldConfig)
 
     def __post_init__(self):
+        check_launcher(self.launcher, self.ray)
         need(self.n_maps >= 1, "n_maps", ">= 1", self.n_maps)
         need(self.runs >= 1, "runs", ">= 1", self.runs)
         need(self.map_size >= 16, "map_size", ">= 16", self.map_size)

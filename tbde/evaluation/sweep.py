@@ -2,27 +2,29 @@
 
 Every method sees the same maps and, for a given (map, run, team size), the same start
 positions: the world's seed depends on those three only (a paired comparison). Episodes run in
-a process pool; each finished episode is appended to results.csv (and its progress curve to
-curves.csv) at once, so an interrupted sweep continues where it stopped, nothing done twice.
+this process, a process pool or as Ray tasks (tbde.evaluation.launch); each finished episode is
+appended to results.csv (and its progress curve to curves.csv) at once, so an interrupted sweep,
+even one killed with ``kill -9``, continues where it stopped, nothing done twice
+(tbde.evaluation.store). At the end both files are rewritten in the sweep's task order.
 """
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import os
 import pathlib
 import sys
 import time
-from collections.abc import Iterable
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from functools import lru_cache
 
 import numpy as np
 from tqdm import tqdm
 
+from tbde.evaluation.config import RayConfig, check_launcher
+from tbde.evaluation.launch import run_tasks
+from tbde.evaluation.store import SweepError, claim_folder, read_rows, write_rows, write_text
 from tbde.methods.episode import run_episode
 from tbde.world.config import WorldConfig
 from tbde.world.floor_plans import office_map
@@ -49,10 +51,6 @@ RESULT_COLUMNS = [
 CURVE_COLUMNS = ["method", "team_size", "comm_range_m", "map_id", "run", "t_s", "explored"]
 CURVE_STEP_S = 0.5  # progress curves are stored at this resolution
 MAP_SUFFIXES = (".png", ".pgm", ".bmp", ".jpg", ".jpeg", ".tif", ".tiff", ".yaml", ".yml")
-
-
-class SweepError(ValueError):
-    """A sweep that cannot run as configured; raised before any episode."""
 
 
 @dataclass(frozen=True)
@@ -272,77 +270,22 @@ def _row_key(row: dict) -> tuple:
     return (row["method"], int(row["team_size"]), row["comm_range_m"], row["map_id"], int(row["run"]))
 
 
-def read_rows(path: pathlib.Path, columns: list[str]) -> list[dict]:
-    """Rows of a CSV we wrote; a last line cut short by an interruption is dropped."""
-    if not path.exists():
-        return []
-    with path.open(newline="") as f:
-        rows = list(csv.DictReader(f))
-    return [r for r in rows if all(r.get(c) not in (None, "") for c in columns)]
-
-
-def write_rows(path: pathlib.Path, columns: list[str], rows: Iterable[dict], mode: str) -> None:
-    new = mode == "w" or not path.exists() or path.stat().st_size == 0
-    with path.open(mode, newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=columns)
-        if new:
-            writer.writeheader()
-        writer.writerows(rows)
-
-
-def one_thread_per_worker() -> None:
-    """Each worker process runs one episode at a time: a learned policy gets one torch thread, so the
-    workers do not oversubscribe the cores (set in the worker, never in the caller's process)."""
-    import torch
-
-    torch.set_num_threads(1)
-
-
-def claim_folder(out: pathlib.Path, command: str = "tbde-eval") -> pathlib.Path:
-    """Claim ``out`` for this process (``out/.lock`` holds its pid): two sweeps appending to one
-    results.csv would duplicate rows. A lock left by a process that is gone (killed) is taken over."""
-    lock = out / ".lock"
-    for _ in range(2):
-        try:
-            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-        except FileExistsError:
-            text = lock.read_text().strip()
-            pid = int(text) if text.isdigit() else None
-            if pid is not None and pid != os.getpid() and _alive(pid):
-                raise SweepError(f"{out} is being written by another {command} (pid {pid}); wait for it "
-                                 f"or use another out= folder") from None
-            lock.unlink(missing_ok=True)  # stale: its process is gone
-            continue
-        with os.fdopen(fd, "w") as f:
-            f.write(str(os.getpid()))
-        return lock
-    raise SweepError(f"could not claim {out} ({lock})")
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
-def run_sweep(sweep: Sweep, out: str | os.PathLike, workers: int = 1, progress: bool = True) -> list[dict]:
-    """Run every task not yet in `out`/results.csv; returns all result rows. One sweep at a time
-    per folder (``out/.lock``)."""
+def run_sweep(sweep: Sweep, out: str | os.PathLike, workers: int = 1, progress: bool = True,
+              launcher: str = "local", ray: RayConfig | None = None) -> list[dict]:
+    """Run every task not yet in `out`/results.csv; returns all result rows (as text). One sweep at a time
+    per folder (``out/.lock``). ``launcher``: ``"local"`` (``workers`` processes; 1: this one) or ``"ray"``
+    (Ray tasks; ``ray``: the cluster's address or the local instance's CPUs)."""
     out = pathlib.Path(out)
+    ray = ray if ray is not None else RayConfig()
+    check_launcher(launcher, ray)
     out.mkdir(parents=True, exist_ok=True)
     sweep.check()
-    lock = claim_folder(out)
-    try:
-        return _run_locked(sweep, out, workers, progress)
-    finally:
-        lock.unlink(missing_ok=True)
+    with claim_folder(out):
+        return _run_locked(sweep, out, workers, progress, launcher, ray)
 
 
-def _run_locked(sweep: Sweep, out: pathlib.Path, workers: int, progress: bool) -> list[dict]:
+def _run_locked(sweep: Sweep, out: pathlib.Path, workers: int, progress: bool, launcher: str,
+                ray: RayConfig) -> list[dict]:
     ident_path = out / "sweep.json"
     identity = sweep.identity()
     if ident_path.exists():
@@ -352,11 +295,11 @@ def _run_locked(sweep: Sweep, out: pathlib.Path, workers: int, progress: bool) -
                 f"{out} holds a sweep with other settings ({ident_path}); use another out= folder"
             )
     else:
-        ident_path.write_text(json.dumps(identity, indent=2) + "\n")
+        write_text(ident_path, json.dumps(identity, indent=2) + "\n")
     results_path, curves_path = out / "results.csv", out / "curves.csv"
-    done_rows = read_rows(results_path, RESULT_COLUMNS)
+    done_rows = _first_per_key(read_rows(results_path, RESULT_COLUMNS))
     done = {_row_key(r) for r in done_rows}
-    # Rewrite both files clean: drop a cut-short line and curves of episodes without a result.
+    # Rewrite both files clean (atomically): drop a cut-short line and curves of episodes without a result.
     write_rows(results_path, RESULT_COLUMNS, done_rows, "w")
     write_rows(
         curves_path,
@@ -371,30 +314,36 @@ def _run_locked(sweep: Sweep, out: pathlib.Path, workers: int, progress: bool) -
         row, curve = result
         write_rows(curves_path, CURVE_COLUMNS, curve, "a")  # the curve first: a result implies its curve
         write_rows(results_path, RESULT_COLUMNS, [row], "a")
-        done_rows.append(row)
         bar.set_postfix(method=row["method"], n=row["team_size"], refresh=False)
         bar.update()
 
     try:
-        run_tasks(run_task, sweep, todo, workers, record)
+        run_tasks(run_task, sweep, todo, workers, record, launcher, ray)
     finally:
         bar.close()
-    return done_rows
+    # Rows were appended as episodes finished; in the sweep's task order the files are the same whatever
+    # the launcher, the number of workers or the interruptions.
+    order = {t.key: i for i, t in enumerate(sweep.tasks())}
+
+    def place(r: dict) -> int:
+        return order.get(_row_key(r), len(order))  # rows of a larger earlier sweep stay, after these
+
+    rows = sorted(read_rows(results_path, RESULT_COLUMNS), key=place)
+    write_rows(results_path, RESULT_COLUMNS, rows, "w")
+    write_rows(curves_path, CURVE_COLUMNS, sorted(read_rows(curves_path, CURVE_COLUMNS), key=place), "w")
+    return rows
+
+
+def _first_per_key(rows: list[dict]) -> list[dict]:
+    seen, kept = set(), []
+    for r in rows:
+        if _row_key(r) not in seen:
+            seen.add(_row_key(r))
+            kept.append(r)
+    return kept
 
 
 def episode_bar(total: int, done: int, progress: bool) -> tqdm:
     """The sweeps' progress bar: episodes done of ``total`` (resumed ones included), rate and ETA."""
     return tqdm(total=total, initial=done, unit="ep", desc="episodes", file=sys.stderr, disable=not progress,
                 smoothing=0.05)
-
-
-def run_tasks(fn, sweep, tasks: list, workers: int, record) -> None:
-    """``record(fn(sweep, task))`` for every task, in this process or in a pool of ``workers`` processes (one
-    torch thread each), in the order they finish."""
-    if workers <= 1:
-        for task in tasks:
-            record(fn(sweep, task))
-        return
-    with ProcessPoolExecutor(max_workers=workers, initializer=one_thread_per_worker) as pool:
-        for future in as_completed([pool.submit(fn, sweep, t) for t in tasks]):
-            record(future.result())

@@ -13,6 +13,7 @@ import pathlib
 import time
 from dataclasses import asdict, dataclass, field
 
+from tbde.evaluation.config import RayConfig
 from tbde.evaluation.sweep import (
     MapSource,
     SweepError,
@@ -194,8 +195,10 @@ def _key(row: dict) -> tuple:
     return (row["method"], int(row["team_size"]), row["map_id"], int(row["run"]))
 
 
-def run_sim_sweep(sweep: SimSweep, out, workers: int = 1, progress: bool = True) -> list[dict]:
-    """Run every task not yet in ``out``/results.csv (one sweep per folder at a time); returns every row."""
+def run_sim_sweep(sweep: SimSweep, out, workers: int = 1, progress: bool = True, launcher: str = "local",
+                  ray: RayConfig | None = None) -> list[dict]:
+    """Run every task not yet in ``out``/results.csv (one sweep per folder at a time); returns every row.
+    ``launcher``/``ray``: where the tasks run, as in tbde-eval (tbde.evaluation.launch)."""
     out = pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
     sweep.check()
@@ -233,9 +236,9 @@ def run_sim_sweep(sweep: SimSweep, out, workers: int = 1, progress: bool = True)
             bar.update()
 
         try:
-            run_tasks(run_sim_task, sweep, todo, workers, record)
+            run_tasks(run_sim_task, sweep, todo, workers, record, launcher, ray)
         finally:
             bar.close()
         return rows
     finally:
-        lock.unlink(missing_ok=True)
+        lock.release()

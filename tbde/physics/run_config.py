@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from tbde.evaluation.config import RayConfig, check_launcher
 from tbde.physics.sim_config import SimConfig
 from tbde.world.config import need
 
@@ -22,6 +23,8 @@ class SimRunConfig:
     baseline: str = "nearest_frontier"
     checkpoint: str | None = None  # tbde_net's checkpoint (None: the shipped one)
     workers: int = 2
+    launcher: str = "local"  # local: workers= processes here; ray: Ray tasks (ray.address=, docs/cluster.md)
+    ray: RayConfig = field(default_factory=RayConfig)
     out: str | None = None  # None: Hydra's run folder; an existing folder resumes its sweep
     progress: bool = True
     figure: bool = True  # fig10.png: the paths of video_method's episode on the first map, per team size
@@ -31,6 +34,7 @@ class SimRunConfig:
     sim: SimConfig = field(default_factory=SimConfig)
 
     def __post_init__(self):
+        check_launcher(self.launcher, self.ray)
         need(
             isinstance(self.maps, str) and bool(self.maps),
             "maps",
