@@ -121,7 +121,9 @@ def table_markdown(rows: list[dict], baselines=(BASELINE,)) -> str:
         "",
         "Means ± 95 % CI over completed episodes; ratios are the mean of per-episode ratios, paired "
         f"(same map, starts, team and range) against {', '.join(baselines)}, over pairs where both "
-        "completed (ratios.csv also has the ratio of mean values, with a bootstrap interval). "
+        "completed (ratios.csv also has the ratio of mean values, with a bootstrap interval). An episode "
+        "that ends with nothing reachable left to see but the completion rule unmet is *exhausted*, "
+        "counted apart. "
         "Paper: Table 2 of the TBDE-Net paper (its communication range is not stated).",
         "",
     ]
@@ -150,8 +152,11 @@ def table_markdown(rows: list[dict], baselines=(BASELINE,)) -> str:
                     for b in baselines
                     for key in ("time_s", "distance_m")
                 ]
+                exhausted = sum(int(r.get("exhausted") or 0) for r in eps)
+                truncated = sum(int(r["truncated"]) for r in eps)
+                ended = f" ({exhausted} exhausted, {truncated} truncated)" if len(ok) < len(eps) else ""
                 lines.append(
-                    f"| {n} | {method} | {len(eps)} | {len(ok) / len(eps):.0%} | "
+                    f"| {n} | {method} | {len(eps)} | {len(ok) / len(eps):.0%}{ended} | "
                     f"{_fmt(*t[:2])} | {_fmt(*d[:2])} | "
                     f"{paper[0] if paper else '–'} | {paper[1] if paper else '–'} | "
                     + " | ".join(ratios) + " |"

@@ -43,6 +43,7 @@ RESULT_COLUMNS = [
     "distance_m",
     "coverage",
     "completed",
+    "exhausted",  # ended with nothing reachable left to see but the completion rule unmet (issue 14)
     "truncated",
     "decisions",
     "overlap",
@@ -244,6 +245,7 @@ def run_task(sweep: Sweep, task: Task) -> tuple[dict, list[dict]]:
         "distance_m": round(m.distance_m, 3),
         "coverage": round(m.coverage, 6),
         "completed": int(m.completed),
+        "exhausted": int(m.exhausted),
         "truncated": int(m.truncated),
         "decisions": m.decisions,
         "overlap": round(m.overlap, 5),

@@ -177,7 +177,7 @@ def run_sim_task(sweep: SimSweep, task: SimTask) -> list[dict]:
     grid = {
         **base,
         "engine": "grid",
-        "outcome": "completed" if g.completed else "truncated",
+        "outcome": g.outcome,
         "time_s": round(g.time_s, 3),
         "distance_m": round(g.distance_m, 3),
         "coverage": round(g.coverage, 5),
