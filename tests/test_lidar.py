@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from tbde.world.cells import FREE, OBSTACLE, UNKNOWN
-from tbde.world.lidar import flat_rays, ray_tree, scan_into
+from tbde.world.lidar import flat_rays, ray_tree, scan_into, scan_marking
 from tbde.world.maps import random_map
 
 RADII = [0, 1, 1.5, 2, 5, 12.5, 20, 40]
@@ -466,3 +466,46 @@ def test_own_marks_only_this_robots_scans():
     np.testing.assert_array_equal(own_a, disk_mask(40, 40, 20, 12, 6))
     np.testing.assert_array_equal(own_b, disk_mask(40, 40, 20, 28, 6))
     np.testing.assert_array_equal(s.maps[0] != UNKNOWN, (own_a | own_b) != 0)
+
+
+# --------------------------------------------------------------------------------------------------------
+# the tick loop's scan
+# --------------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("radius", [1.5, 7.07, 20])
+def test_marking_scan_equals_the_reference_scan(radius):
+    """scan_marking writes the same maps, own marks and stamps and returns the same counts as scan_into,
+    over a sequence of scans (half of them in one step) by changing networks, near the map's edges
+    too; its tile flags cover every cell it changed."""
+    rng = np.random.default_rng(int(radius * 10))
+    truth = np.ascontiguousarray(random_map(3, size=70).occupied, dtype=np.uint8)
+    h, w = truth.shape
+    ref, new = Scanner(truth, n_maps=3), Scanner(truth, n_maps=3)
+    own_ref, own_new = np.zeros((h, w), np.uint8), np.zeros((h, w), np.uint8)
+    rays = flat_rays(radius, w)
+    shift, margin = 3, 2
+    n_tiles = (((h - 1) >> shift) + 1) * (((w - 1) >> shift) + 1)
+    seen = np.zeros(len(rays.cells), np.uint8)
+    visible = np.zeros(len(rays.nodes), np.uint8)
+    free = np.flatnonzero(truth.ravel() == 0)
+    cells = list(rng.choice(free, 30)) + [0, w - 1, (h - 1) * w]  # obstacle corners: only their own cell
+    for k, q in enumerate(cells):
+        row, col = divmod(int(q), w)
+        members = np.sort(rng.choice(3, rng.integers(1, 4), replace=False)).astype(np.int64)
+        step = 1 + k // 2
+        before = [m.copy() for m in new.maps], new.global_map.copy()
+        want = ref.scan(row, col, radius, members=members, step_id=step, own=own_ref)
+        dirty = np.zeros((4, n_tiles), np.uint8)
+        got = scan_marking(truth, row, col, rays.reach, rays.rows, rays.cols, rays.nodes, rays.parents,
+                           rays.side_a, rays.side_b, rays.cell_of, rays.cells, visible, seen, new.maps,
+                           members, own_new, new.global_map, new.stamp, step, dirty, shift, margin)
+        assert tuple(got) == tuple(want)
+        for a, b in ((ref.maps, new.maps), (ref.global_map, new.global_map), (own_ref, own_new),
+                     (ref.stamp, new.stamp)):
+            np.testing.assert_array_equal(a, b)
+        pairs = zip([*before[0], before[1]], [*new.maps, new.global_map], strict=True)
+        for slot, (old, now) in enumerate(pairs):
+            rr, cc = np.nonzero(old != now)
+            tiles = (rr >> shift) * (((w - 1) >> shift) + 1) + (cc >> shift)
+            assert dirty[slot, tiles].all()

@@ -16,7 +16,7 @@ from numba import njit
 
 from tbde.world.cells import OBSTACLE, UNKNOWN
 from tbde.world.frontiers import goal_is_live, in_live_cluster
-from tbde.world.lidar import scan_into
+from tbde.world.lidar import mark_tiles, scan_marking
 
 # Robot status.
 MOVING, IDLE, WAITING = 0, 1, 2
@@ -87,8 +87,8 @@ def networks(cells, w, comm_range2, out_mask) -> None:
 
 
 @njit(cache=True, nogil=True)
-def merge_network(maps, dead, member_mask, changed, new_obstacles) -> None:
-    """Give every member the union of the members' maps and dead marks."""
+def merge_network(maps, dead, member_mask, changed, new_obstacles, dirty, shift, margin) -> None:
+    """Give every member the union of the members' maps and dead marks (flagging changed tiles)."""
     n, h, w = maps.shape
     for r in range(h):
         for c in range(w):
@@ -101,6 +101,8 @@ def merge_network(maps, dead, member_mask, changed, new_obstacles) -> None:
                     any_dead |= dead[j, r, c]
             for j in range(n):
                 if member_mask >> j & 1:
+                    if maps[j, r, c] != best or dead[j, r, c] != any_dead:
+                        mark_tiles(dirty[j], r * w + c, h, w, shift, margin)
                     if maps[j, r, c] != best:
                         maps[j, r, c] = best
                         changed[j] = 1
@@ -132,7 +134,7 @@ def advance(
     ray_reach, ray_rows, ray_cols, ray_nodes, ray_parents, ray_side_a, ray_side_b, ray_cell_of, ray_cells,
     visible, seen, last_scan, clearance,
     comm_range2, step_cells, robust, min_size, witness, witness_until,
-    tick, max_ticks, covered_count, first, progress, trail, counters, queue,
+    tick, max_ticks, covered_count, first, progress, trail, counters, queue, dirty, tile_shift, margin,
 ) -> tuple[int, int]:
     """Run ticks until an event; returns (events, tick).
 
@@ -140,7 +142,8 @@ def advance(
     time passing (the episode's start). counters[0..2] accumulate new free cells, new obstacle
     cells and re-scanned known cells of the global map over the current decision step;
     counters[3] is the global known-free count, recorded in progress[tick] after every tick;
-    trail[i, tick] is the cell robot i stood on.
+    trail[i, tick] is the cell robot i stood on; dirty[j] flags the tiles of map j (row n: the global
+    map) that changed, for `tbde.world.incremental`.
     A moving robot whose path a new obstacle blocks gets reason BLOCKED and the EV_REPLAN event;
     EV_COVERED says the global map knows `covered_count` free cells (-1: no such rule).
     """
@@ -177,7 +180,7 @@ def advance(
                 if new_mask[i] >> j & 1 and net_mask[j] != net_mask[i]:
                     split = True
             if split:
-                merge_network(maps, dead, new_mask[i], changed, new_obstacles)
+                merge_network(maps, dead, new_mask[i], changed, new_obstacles, dirty, tile_shift, margin)
         for i in range(n):
             net_mask[i] = new_mask[i]
             for j in range(n):
@@ -198,10 +201,11 @@ def advance(
                 if net_mask[i] >> j & 1:
                     members[m] = j
                     m += 1
-            got, got_obstacles, free, walls, repeat = scan_into(
+            got, got_obstacles, free, walls, repeat = scan_marking(
                 truth, cells[i] // w, cells[i] % w, ray_reach, ray_rows, ray_cols, ray_nodes,
                 ray_parents, ray_side_a, ray_side_b, ray_cell_of, ray_cells,
                 visible, seen, maps, members[:m], own[i], global_map, stamp, step_id,
+                dirty, tile_shift, margin,
             )
             counters[0] += free
             counters[1] += walls

@@ -33,18 +33,27 @@ PIPELINES = ("robust", "paper")
 CANNY_LOW, CANNY_HIGH = 600, 650  # the paper's thresholds
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class FrontierTargets:
     """One robot's candidate goals at one decision: the action space."""
 
     cells: np.ndarray  # int64 (k,): flat index of each target cell
     cluster_sizes: np.ndarray  # int64 (k,): frontier cells in the target's cluster
     cluster_ids: np.ndarray  # int64 (k,): the cluster's label in `labels`
-    labels: np.ndarray  # int32 (H, W): cluster label of every frontier cell, 0 elsewhere
+    frontier: np.ndarray  # int64 (F,): flat index of every frontier cell (in no particular order)
+    frontier_labels: np.ndarray  # int32 (F,): the cluster label of each
+    shape: tuple[int, int]  # the map's (H, W)
     paths: PathsFrom | None = None  # shortest paths from the robot, searched on demand
 
     def __len__(self) -> int:
         return int(self.cells.size)
+
+    @cached_property
+    def labels(self) -> np.ndarray:
+        """int32 (H, W): cluster label of every frontier cell, 0 elsewhere (built when first read)."""
+        out = np.zeros(self.shape, dtype=np.int32)
+        out.flat[self.frontier] = self.frontier_labels
+        return out
 
     @cached_property
     def distances(self) -> np.ndarray:
@@ -56,8 +65,8 @@ class FrontierTargets:
         return self.paths.nearest(self.cells)
 
     def cluster_cells(self, i: int) -> np.ndarray:
-        """Flat indices of the frontier cells of target i's cluster."""
-        return np.flatnonzero(self.labels.ravel() == self.cluster_ids[i])
+        """Flat indices of the frontier cells of target i's cluster, ascending."""
+        return np.sort(self.frontier[self.frontier_labels == self.cluster_ids[i]])
 
 
 def frontier_mask(known: np.ndarray, pipeline: str, dead: np.ndarray | None = None) -> np.ndarray:
@@ -195,13 +204,11 @@ def frontier_targets(
     best[0] = -1  # label 0 is the background
     ids = np.flatnonzero(best >= 0)
     ids = ids[reachable.ravel()[best[ids]]]
-    return FrontierTargets(
-        cells=best[ids],
-        cluster_sizes=sizes[ids],
-        cluster_ids=ids.astype(np.int64),
-        labels=labels,
-        paths=paths,
-    )
+    out = FrontierTargets(cells=best[ids], cluster_sizes=sizes[ids], cluster_ids=ids.astype(np.int64),
+                          frontier=cells, frontier_labels=labels.ravel()[cells], shape=known.shape,
+                          paths=paths)
+    out.__dict__["labels"] = labels  # already built
+    return out
 
 
 @njit(cache=True, nogil=True)

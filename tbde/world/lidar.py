@@ -8,6 +8,11 @@ parent node is visible and free and the step from it is not a diagonal squeeze b
 obstacle cells; a cell is seen when any node on it is visible. So a cell is seen exactly when
 the straight line to it (within half a cell) is clear, open space has no gaps, a 1-cell
 diagonal wall is opaque, and the scan costs about twice the cells in range.
+
+The world's tick loop calls `scan_marking`, which also flags the map tiles it changes (for
+`tbde.world.incremental`). (Walking the trie depth first, dropping a blocked line's subtree at once,
+visits half the nodes but took twice the time: its jumps defeat the branch predictor and the write
+order the cache.)
 """
 
 from __future__ import annotations
@@ -199,6 +204,84 @@ def scan_into(
         if glob[q] == UNKNOWN:
             glob[q] = value
             st[q] = step_id
+            if value == FREE:
+                n_new_free += 1
+            else:
+                n_new_wall += 1
+        elif st[q] != step_id:
+            st[q] = step_id
+            n_repeat += 1
+    return n_new_local, n_new_obstacles, n_new_free, n_new_wall, n_repeat
+
+
+
+@njit(cache=True, nogil=True, inline="always")
+def mark_tiles(dirty, q, h, w, shift, margin) -> None:
+    """Flag the tiles (2**shift cells square) within `margin` cells of flat cell q as changed."""
+    ntc = ((w - 1) >> shift) + 1
+    r = q // w
+    c = q - r * w
+    r0 = max(r - margin, 0) >> shift
+    r1 = min(r + margin, h - 1) >> shift
+    c0 = max(c - margin, 0) >> shift
+    c1 = min(c + margin, w - 1) >> shift
+    for tr in range(r0, r1 + 1):
+        for tc in range(c0, c1 + 1):
+            dirty[tr * ntc + tc] = 1
+
+
+@njit(cache=True, nogil=True)
+def scan_marking(truth, row, col, reach, rows, cols, nodes, parents, side_a, side_b, cell_of, cells,
+                 open_, seen, maps, members, own, global_map, stamp, step_id, dirty, shift, margin):
+    """`scan_into` for the tick loop: the same scan, writes and counts, and dirty[m] flags the tiles
+    of map m that change (row len(maps) for the global map), `margin` cells around each changed cell.
+    """
+    h, w = truth.shape
+    t = truth.ravel()
+    base = row * w + col
+    inside = row - reach >= 0 and col - reach >= 0 and row + reach < h and col + reach < w
+    seen[:] = 0
+    open_[0] = t[base] == 0
+    seen[cell_of[0]] = 1
+    for k in range(1, nodes.shape[0]):
+        open_[k] = 0
+        if not open_[parents[k]]:
+            continue
+        if not inside:
+            r = row + rows[k]
+            c = col + cols[k]
+            if r < 0 or c < 0 or r >= h or c >= w:
+                continue
+        sa = side_a[k]
+        if sa != 0 and t[base + sa] != 0 and t[base + side_b[k]] != 0:
+            continue  # diagonal squeeze between two obstacles
+        seen[cell_of[k]] = 1
+        open_[k] = t[base + nodes[k]] == 0
+    own_flat = own.ravel()
+    glob = global_map.ravel()
+    st = stamp.ravel()
+    mp = maps.reshape(maps.shape[0], h * w)
+    first = members[0]
+    slot = maps.shape[0]
+    n_new_local = n_new_obstacles = n_new_free = n_new_wall = n_repeat = 0
+    for i in range(cells.shape[0]):
+        if not seen[i]:
+            continue
+        q = base + cells[i]
+        value = OBSTACLE if t[q] != 0 else FREE
+        own_flat[q] = 1
+        if mp[first, q] == UNKNOWN:
+            n_new_local += 1
+            if value == OBSTACLE:
+                n_new_obstacles += 1
+        for m in members:
+            if mp[m, q] == UNKNOWN:
+                mp[m, q] = value
+                mark_tiles(dirty[m], q, h, w, shift, margin)
+        if glob[q] == UNKNOWN:
+            glob[q] = value
+            st[q] = step_id
+            mark_tiles(dirty[slot], q, h, w, shift, margin)
             if value == FREE:
                 n_new_free += 1
             else:

@@ -208,22 +208,31 @@ class PathsFrom:
 
     A method that needs every target's distance triggers one full search; one that needs only
     the nearest target stops the search there. Either search then serves the path to the goal.
+    `reach` (optional, from `tbde.world.incremental`) answers reachability without a whole-map pass.
     """
 
-    def __init__(self, planner: Planner, traversable: np.ndarray, source: int):
+    def __init__(self, planner: Planner, traversable: np.ndarray, source: int, reach=None):
         self.planner = planner
         self.traversable = traversable
         self.source = int(source)
         self._dist = self._parent = self._done = None
         self._complete = False
+        self._reach = reach
         self._reachable = None
 
     @property
     def reachable(self) -> np.ndarray:
         """bool (H, W): cells a path from the source reaches."""
         if self._reachable is None:
-            self._reachable = reachable_from(self.traversable, self.source)
+            self._reachable = (self._reach.mask() if self._reach is not None
+                               else reachable_from(self.traversable, self.source))
         return self._reachable
+
+    def can_reach(self, cell: int) -> bool:
+        """Whether a path from the source reaches the flat cell `cell`."""
+        if self._reach is not None and self._reachable is None:
+            return bool(self._reach.contains(np.array([int(cell)], dtype=np.int64))[0])
+        return bool(self.reachable.flat[int(cell)])
 
     def _search(self, stop_cells=None) -> None:
         self._dist, self._parent, self._done, self._complete = self.planner.search(

@@ -33,7 +33,7 @@ from tbde.world.frontiers import (
     goal_is_live,
 )
 from tbde.world.incremental import WorldIndex
-from tbde.world.lidar import flat_rays, preorder_rays
+from tbde.world.lidar import flat_rays
 from tbde.world.maps import GridMap
 from tbde.world.planning import (
     Planner,
@@ -67,7 +67,6 @@ class ExplorationWorld(WorldQueries):
         self.h, self.w = grid.shape
         self._truth = np.ascontiguousarray(grid.occupied, dtype=np.uint8)
         self._rays = flat_rays(config.sensor_range_m / res, self.w)
-        self._scan_rays = preorder_rays(config.sensor_range_m / res, self.w)
         radius = config.robot_radius_m / res
         self._clearance = disk_offsets(radius)
         self._clearance_kernel = disk_kernel(radius)
@@ -134,7 +133,7 @@ class ExplorationWorld(WorldQueries):
         self._heard_cell = np.full((n, n), -1, dtype=np.int64)
         self._heard_goal = np.full((n, n), -1, dtype=np.int64)
         self._heard_tick = np.full((n, n), -1, dtype=np.int64)
-        self._found = np.zeros(len(self._rays.cells), dtype=np.int64)
+        self._visible = np.zeros(len(self._rays.nodes), dtype=np.uint8)
         self._index.reset(self._maps, self._dead, self._global, self._global_dead, self._reference)
         self._last_scan = np.full((n, 2), -1, dtype=np.int64)  # (cell, step id) of the last scan
         self._seen = np.zeros(len(self._rays.cells), dtype=np.uint8)
@@ -271,14 +270,14 @@ class ExplorationWorld(WorldQueries):
 
     def _advance(self, first: bool = False) -> int:
         t0 = time.perf_counter()
-        r = self._scan_rays
+        r = self._rays
         events, self._tick = dyn.advance(
             self._truth, self._maps, self._dead, self._own, self._global, self._global_dead, self._stamp,
             self._step_id, self._path, self._path_len, self._path_idx, self._seg_prog, self._goal,
             self._status, self._reason, self._distance, self._net,
             self._heard_cell, self._heard_goal, self._heard_tick,
-            r.reach, r.rows, r.cols, r.nodes, r.side_a, r.side_b, r.cell_of, r.skip, r.cells,
-            self._found, self._seen, self._last_scan, self._clearance,
+            r.reach, r.rows, r.cols, r.nodes, r.parents, r.side_a, r.side_b, r.cell_of, r.cells,
+            self._visible, self._seen, self._last_scan, self._clearance,
             self._comm2, self._step_cells, self.config.frontier_pipeline == "robust",
             self._min_size, self._witness, self._witness_until,
             self._tick, self._max_ticks, self._covered_count, first, self._progress, self._trail,
