@@ -10,9 +10,9 @@ the straight line to it (within half a cell) is clear, open space has no gaps, a
 diagonal wall is opaque, and the scan costs about twice the cells in range.
 
 The world's tick loop calls `scan_marking`, which also flags the map tiles it changes (for
-`tbde.world.incremental`). (Walking the trie depth first, dropping a blocked line's subtree at once,
-visits half the nodes but took twice the time: its jumps defeat the branch predictor and the write
-order the cache.)
+`tbde.world.incremental`) and skips at once the seen cells a scan cannot change. (Walking the trie
+depth first, dropping a blocked line's subtree at once, visits half the nodes but took twice the
+time: its jumps defeat the branch predictor and the write order the cache.)
 """
 
 from __future__ import annotations
@@ -235,6 +235,10 @@ def scan_marking(truth, row, col, reach, rows, cols, nodes, parents, side_a, sid
                  open_, seen, maps, members, own, global_map, stamp, step_id, dirty, shift, margin):
     """`scan_into` for the tick loop: the same scan, writes and counts, and dirty[m] flags the tiles
     of map m that change (row len(maps) for the global map), `margin` cells around each changed cell.
+
+    A seen cell this robot scanned before (own) and that was counted in this step (stamp) changes
+    nothing: every current member knows it (networks merge their maps when they join), so it is
+    skipped at once. Between decisions a moving robot sees mostly such cells.
     """
     h, w = truth.shape
     t = truth.ravel()
@@ -268,6 +272,8 @@ def scan_marking(truth, row, col, reach, rows, cols, nodes, parents, side_a, sid
         if not seen[i]:
             continue
         q = base + cells[i]
+        if own_flat[q] != 0 and st[q] == step_id:
+            continue
         value = OBSTACLE if t[q] != 0 else FREE
         own_flat[q] = 1
         if mp[first, q] == UNKNOWN:
