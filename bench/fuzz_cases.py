@@ -33,7 +33,7 @@ def draw_case(seed: int, learned_share: float = 0.12) -> dict:
     # The learned policies need 16 x 16 cells or more; at ~50 ms a decision they get the smaller maps.
     map_spec = _draw_map(rng, min_side=16 if learned else 8, max_side=100 if learned else 222)
     extent_m = max(map_spec["size"]) * map_spec["resolution"]
-    return {"seed": int(seed), "map": map_spec, "config": _draw_config(rng, extent_m),
+    return {"seed": int(seed), "map": map_spec, "config": _draw_config(rng, extent_m, map_spec["resolution"]),
             "method": {"name": method, "params": _draw_params(rng, method)},
             "world_seed": int(rng.integers(2**31))}
 
@@ -74,15 +74,17 @@ def _draw_map(rng, min_side: int, max_side: int) -> dict:
     return spec
 
 
-def _draw_config(rng, extent_m: float) -> dict:
-    """A valid WorldConfig's fields; the ranges follow the map's extent so most episodes have work to do."""
+def _draw_config(rng, extent_m: float, resolution: float) -> dict:
+    """A valid WorldConfig's fields; the ranges follow the map's extent so most episodes have work to do.
+    The world refuses a robot that moves more than a cell per tick or a LiDAR that does not reach 1.42
+    cells past the robot (a fuzz finding): those two are brought into range after the draws."""
     r = rng.random
     reward = {"kind": str(rng.choice(["paper", "time"])), "new_area": _u(rng, 0, 2),
               "repeat_area": _u(rng, 0, 2), "time": _u(rng, 0, 2), "decision": _u(rng, 0, 2),
               "completion": _u(rng, 0, 200), "shaping": _u(rng, 0, 100),
               "shaping_gamma": _u(rng, 0.9, 1.0, 4) or 1.0}
     far = np.log(max(1.5, 0.7 * extent_m))
-    return {
+    config = {
         "n_robots": int(rng.integers(1, 9)),
         "sensor_range_m": _u(rng, 0.3, 1.0) if r() < 0.35 else round(float(np.exp(rng.uniform(0, far))), 3),
         "comm_range_m": math.inf if r() < 0.3 else (0.0 if r() < 0.1 else _u(rng, 0.1, extent_m) or 0.1),
@@ -96,6 +98,10 @@ def _draw_config(rng, extent_m: float) -> dict:
         "min_frontier_size": 10 if r() < 0.4 else int(rng.integers(1, 41)),
         "reward": reward,
     }
+    config["speed_mps"] = min(config["speed_mps"], math.floor(1000 * resolution / config["dt_s"]) / 1000)
+    least = config["robot_radius_m"] + 1.5 * resolution
+    config["sensor_range_m"] = max(config["sensor_range_m"], math.ceil(1000 * least) / 1000)
+    return config
 
 
 def _draw_params(rng, method: str) -> dict:

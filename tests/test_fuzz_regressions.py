@@ -22,9 +22,10 @@ def _case(fuzz_seed: int, world_seed: int, map_spec: dict, **config) -> dict:
 
 
 #: A robot plans through cells whose clearance disk holds cells it has not seen (unknown counts as free)
-#: and checks its path only after each tick's scan, so it can end a tick nearer than its radius to an
-#: obstacle: a LiDAR that does not reach one cell past the robot's radius (451, 297), or a step per tick
-#: that carries the robot round a corner it could not see behind (221: 21 cells a tick).
+#: and checks its path only after each tick's scan, so it could end a tick nearer than its radius to an
+#: obstacle: a LiDAR that does not reach one cell past the robot's radius (451), or a step per tick that
+#: carries the robot round a corner it could not see behind (297: 4 cells a tick, 221: 21). The world now
+#: refuses both (a robot moves at most one cell per tick; its LiDAR reaches 1.42 cells past its body).
 UNSEEN_CLEARANCE = {
     451: _case(451, 299548237, {"kind": "image", "seed": 409600247, "resolution": 0.1, "pattern": "noise",
                                 "format": "png_rgb", "negate": True, "unknown": 0.006, "size": [70, 31],
@@ -40,17 +41,27 @@ UNSEEN_CLEARANCE = {
 }
 
 
-@pytest.mark.xfail(strict=True, reason="the world's clearance treats unseen cells as free: a robot can end "
-                   "a tick nearer than its radius to an obstacle it had not seen")
+REFUSED_FIELD = {451: "sensor_range_m", 297: "speed_mps", 221: "speed_mps"}
+
+
 @pytest.mark.parametrize("fuzz_seed", sorted(UNSEEN_CLEARANCE))
-def test_robot_never_stands_nearer_than_its_radius_to_an_obstacle(fuzz_seed):
+def test_configs_whose_robots_could_overlap_unseen_obstacles_are_refused(fuzz_seed):
     result = fuzz.run_case(UNSEEN_CLEARANCE[fuzz_seed])
+    assert result["status"] == "refused" and REFUSED_FIELD[fuzz_seed] in result["error"], result
+
+
+def _keeping_up(case: dict) -> dict:
+    """The same case with a step of at most one cell per tick and a LiDAR that reaches past the robot."""
+    config, res = dict(case["config"]), case["map"]["resolution"]
+    config["speed_mps"] = min(config["speed_mps"], math.floor(1000 * res / config["dt_s"]) / 1000)
+    config["sensor_range_m"] = max(config["sensor_range_m"],
+                                   math.ceil(1000 * (config["robot_radius_m"] + 1.5 * res)) / 1000)
+    return {**case, "config": config}
+
+
+@pytest.mark.parametrize("fuzz_seed", sorted(UNSEEN_CLEARANCE))
+def test_the_same_cases_with_sensing_that_keeps_up_break_no_invariant(fuzz_seed):
+    """Maps agree with the truth, nothing known is forgotten, every robot fits where it stands at every
+    tick, the time cap holds, reruns are identical."""
+    result = fuzz.run_case(_keeping_up(UNSEEN_CLEARANCE[fuzz_seed]), rerun=True)
     assert result["status"] == "ok", result
-
-
-def test_the_same_cases_break_no_other_invariant():
-    """Past the clearance, the world holds up on these cases to the end of the episode: maps agree with the
-    truth, nothing known is forgotten, no robot on an obstacle, the time cap holds, reruns are identical."""
-    for case in UNSEEN_CLEARANCE.values():
-        result = fuzz.run_case(case, rerun=True, ignore={"robot_does_not_fit"})
-        assert result["status"] == "ok" and result["ignored"]["robot_does_not_fit"] >= 1, result

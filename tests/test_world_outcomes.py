@@ -114,3 +114,15 @@ def test_exhausted_steps_end_the_episode_without_counting_as_completed():
         assert result is None or (result.terminated and not result.completed and not result.truncated)
     else:
         assert m.completed and (result is None or result.completed)
+
+
+def test_a_robot_that_outruns_or_outgrows_its_lidar_is_refused():
+    import pytest
+
+    from tbde.world import ConfigError
+    grid = rooms_map()
+    with pytest.raises(ConfigError, match=r"speed_mps \* dt_s must be at most the map resolution 0.1 m"):
+        ExplorationWorld(grid, WorldConfig(speed_mps=1.5))  # 1.5 cells a tick
+    with pytest.raises(ConfigError, match="sensor_range_m must be at least robot_radius_m"):
+        ExplorationWorld(grid, WorldConfig(sensor_range_m=0.25, robot_radius_m=0.15))
+    ExplorationWorld(grid, WorldConfig(sensor_range_m=0.3, robot_radius_m=0.15, speed_mps=2.0, dt_s=0.05))

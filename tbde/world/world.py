@@ -25,7 +25,7 @@ import numpy as np
 from tbde.world import dynamics as dyn
 from tbde.world import starts as placement
 from tbde.world.cells import FREE, OBSTACLE, UNKNOWN
-from tbde.world.config import WorldConfig
+from tbde.world.config import WorldConfig, check_sensing
 from tbde.world.coverage import CoverageSpaces
 from tbde.world.frontiers import (
     FrontierTargets,
@@ -72,6 +72,7 @@ class ExplorationWorld(WorldQueries):
         self._clearance_kernel = disk_kernel(radius)
         self._comm2 = (config.comm_range_m / res) ** 2 if math.isfinite(config.comm_range_m) else math.inf
         self._step_cells = config.speed_mps * config.dt_s / res
+        check_sensing(config, res)
         self.max_time_s = config.time_cap_s(self.h * self.w * res * res)
         self._max_ticks = max(1, int(math.floor(self.max_time_s / config.dt_s + 1e-9)))
         self._planner = Planner(grid.shape)
@@ -415,9 +416,8 @@ class ExplorationWorld(WorldQueries):
         self._covered_count = -1 if share is None else int(math.ceil(share * self._n_reachable - 1e-9))
 
     def _covered(self) -> bool:
-        """Is the completion rule met? What the team has seen is seeable by definition: a free
-        cell seen outside the precomputed space (its lines differ from the reversed ones by a
-        half-cell rounding) joins it before the rule is judged, so coverage never passes 1."""
+        """Is the completion rule met? A free cell seen outside the precomputed space (its line differs
+        from the reversed one by a half-cell rounding) joins it first, so coverage never passes 1."""
         if self._covered_count < 0:
             return False
         extra = (self._global == FREE) & ~self._reachable
