@@ -54,26 +54,30 @@ def traversable_mask(known: np.ndarray, clearance: np.ndarray) -> np.ndarray:
     return ((known == FREE) & (near == 0)).view(np.uint8)
 
 
+# Search state flags per cell (the only array a search clears: dist and parent are valid where SEEN).
+SEEN, DONE, STOP = 1, 2, 4
+
+
 @njit(cache=True, nogil=True)
 def shortest_paths(
     traversable: np.ndarray,  # uint8 (H, W)
     sources: np.ndarray,  # int64 (S,): flat indices; always allowed even if not traversable
-    stop: np.ndarray,  # uint8 (H*W,): stop after the distance level where one of these settles
-    dist: np.ndarray,  # float64 (H*W,) out: path length in cells (exact where done), inf if unseen
-    parent: np.ndarray,  # int64 (H*W,) out: previous cell on a shortest path, -1 at sources
+    stop_cells: np.ndarray,  # int64: stop after the distance level where one of these settles
+    dist: np.ndarray,  # float64 (H*W,) out: path length in cells where SEEN (exact where DONE)
+    parent: np.ndarray,  # int64 (H*W,) out: previous cell on a shortest path where SEEN, -1 at sources
     buckets: np.ndarray,  # int32 (3, cap) scratch, cap >= 8 * H * W + S
-    done: np.ndarray,  # uint8 (H*W,) out: 1 on settled cells
+    state: np.ndarray,  # uint8 (H*W,) in: zeros; out: SEEN | DONE flags
 ) -> bool:
     """Single- or multi-source Dijkstra; True when it settled everything reachable.
 
     Stopping early finishes the current level (all cells with the same floor(distance)), so
-    every cell tied with the first stop cell is settled too.
+    every cell tied with the first stop cell is settled too. Only `state` must be cleared before
+    a search, so a short search costs what it visits.
     """
     h, w = traversable.shape
     trav = traversable.ravel()
-    dist[:] = np.inf
-    parent[:] = -1
-    done[:] = 0
+    for s in stop_cells:
+        state[s] |= STOP
     # Each bucket is a FIFO queue (wavefront order keeps memory access local). Every push
     # strictly lowers dist[v] after a neighbour settles, so there are <= 8 per cell in all.
     tails = np.zeros(3, dtype=np.int64)
@@ -83,6 +87,8 @@ def shortest_paths(
     side_b = np.array([0, 0, 0, 0, -1, 1, -1, 1])
     for s in sources:
         dist[s] = 0.0
+        parent[s] = -1
+        state[s] |= SEEN
         buckets[0, tails[0]] = s
         tails[0] += 1
     level = 0
@@ -101,10 +107,10 @@ def shortest_paths(
             u = buckets[b, head]
             head += 1
             du = dist[u]
-            if done[u] or int(du) != level:
+            if state[u] & DONE or int(du) != level:
                 continue  # stale entry: u was improved, or settled from another copy
-            done[u] = 1
-            stopping |= stop[u] != 0
+            state[u] |= DONE
+            stopping |= state[u] & STOP != 0
             ur = u // w
             uc = u - ur * w
             interior = 0 < ur < h - 1 and 0 < uc < w - 1
@@ -115,7 +121,7 @@ def shortest_paths(
                     if vr < 0 or vc < 0 or vr >= h or vc >= w:
                         continue
                 v = u + offs[k]
-                if trav[v] == 0 or done[v]:
+                if trav[v] == 0 or state[v] & DONE:
                     continue
                 if k >= 4:
                     if trav[u + side_a[k]] == 0 and trav[u + side_b[k]] == 0:
@@ -123,9 +129,10 @@ def shortest_paths(
                     nd = du + SQRT2
                 else:
                     nd = du + 1.0
-                if nd < dist[v]:
+                if state[v] & SEEN == 0 or nd < dist[v]:
                     dist[v] = nd
                     parent[v] = u
+                    state[v] |= SEEN
                     nb = (b + 1) if nd < level + 1 + 1.0 else (b + 2)
                     if nb >= 3:
                         nb -= 3
@@ -178,29 +185,46 @@ class Planner:
         self._buckets = np.empty((3, 8 * size + 8), dtype=np.int32)
         self.timings = {"planning": 0.0}  # cumulative search seconds (a world shares its own dict)
 
-    def search(self, traversable: np.ndarray, sources, stop_cells=None):
-        """Dijkstra from `sources` (flat indices, 1 to 8) over `traversable`.
-
-        Returns (dist (H*W,), parent (H*W,), done (H*W,), complete). With `stop_cells` it
-        stops once the nearest of them (and every cell tied with it) is settled.
-        """
+    def run(self, traversable: np.ndarray, sources, stop_cells=None) -> Search:
+        """Dijkstra from `sources` (flat indices, 1 to 8) over `traversable`; with `stop_cells` it
+        stops once the nearest of them (and every cell tied with it) is settled."""
         if traversable.shape != self.shape:
             raise ValueError(f"traversable has shape {traversable.shape}, planner expects {self.shape}")
         size = self.shape[0] * self.shape[1]
         src = np.atleast_1d(np.asarray(sources, dtype=np.int64))
         if src.size == 0 or src.size > 8 or src.min() < 0 or src.max() >= size:
             raise ValueError(f"sources must be 1 to 8 flat cell indices in [0, {size}), got {src}")
-        stop = np.zeros(size, dtype=np.uint8)
-        if stop_cells is not None:
-            stop[np.asarray(stop_cells, dtype=np.int64)] = 1
-        dist = np.empty(size, dtype=np.float64)
-        parent = np.empty(size, dtype=np.int64)
-        done = np.empty(size, dtype=np.uint8)
+        stop = np.zeros(0, dtype=np.int64) if stop_cells is None else np.asarray(stop_cells, dtype=np.int64)
+        out = Search(np.empty(size, dtype=np.float64), np.empty(size, dtype=np.int64),
+                     np.zeros(size, dtype=np.uint8), False)
         t0 = time.perf_counter()
-        complete = shortest_paths(np.ascontiguousarray(traversable, dtype=np.uint8), src, stop, dist, parent,
-                                  self._buckets, done)
+        out.complete = shortest_paths(np.ascontiguousarray(traversable, dtype=np.uint8), src, stop, out.dist,
+                                      out.parent, self._buckets, out.state)
         self.timings["planning"] += time.perf_counter() - t0
-        return dist, parent, done, complete
+        return out
+
+    def search(self, traversable: np.ndarray, sources, stop_cells=None):
+        """`run` as whole-map arrays: (dist (H*W,), inf where unseen; parent (H*W,), -1 where unseen;
+        done (H*W,) uint8; complete)."""
+        out = self.run(traversable, sources, stop_cells)
+        seen = out.state & SEEN != 0
+        return (np.where(seen, out.dist, np.inf), np.where(seen, out.parent, -1),
+                (out.state & DONE != 0).view(np.uint8), out.complete)
+
+
+class Search:
+    """One search's result: `dist` and `parent` are valid where `state` has SEEN."""
+
+    __slots__ = ("complete", "dist", "parent", "state")
+
+    def __init__(self, dist: np.ndarray, parent: np.ndarray, state: np.ndarray, complete: bool):
+        self.dist, self.parent, self.state, self.complete = dist, parent, state, complete
+
+    def done(self, cells: np.ndarray) -> np.ndarray:
+        return self.state[cells] & DONE != 0
+
+    def distances(self, cells: np.ndarray) -> np.ndarray:
+        return np.where(self.state[cells] & SEEN != 0, self.dist[cells], np.inf)
 
 
 class PathsFrom:
@@ -215,8 +239,7 @@ class PathsFrom:
         self.planner = planner
         self.traversable = traversable
         self.source = int(source)
-        self._dist = self._parent = self._done = None
-        self._complete = False
+        self._result: Search | None = None
         self._reach = reach
         self._reachable = None
 
@@ -235,39 +258,37 @@ class PathsFrom:
         return bool(self.reachable.flat[int(cell)])
 
     def _search(self, stop_cells=None) -> None:
-        self._dist, self._parent, self._done, self._complete = self.planner.search(
-            self.traversable, self.source, stop_cells
-        )
+        self._result = self.planner.run(self.traversable, self.source, stop_cells)
 
     def distances(self, cells) -> np.ndarray:
         """float64: exact path lengths (cells) to `cells`, inf where unreachable."""
-        if not self._complete:
+        if self._result is None or not self._result.complete:
             self._search()
-        return self._dist[np.asarray(cells, dtype=np.int64)]
+        return self._result.distances(np.asarray(cells, dtype=np.int64))
 
     def nearest(self, cells) -> int:
         """Index into `cells` of the one with the shortest path (ties: lowest cell index); -1 if none."""
         cells = np.asarray(cells, dtype=np.int64)
         if cells.size == 0:
             return -1
-        if not self._complete:
+        if self._result is None or not self._result.complete:
             self._search(stop_cells=cells)
-        ok = self._done[cells] != 0
+        ok = self._result.done(cells)
         if not ok.any():
             return -1
         idx = np.flatnonzero(ok)
-        order = np.lexsort((cells[idx], self._dist[cells[idx]]))
+        order = np.lexsort((cells[idx], self._result.dist[cells[idx]]))
         return int(idx[order[0]])
 
     def path_to(self, cell: int) -> np.ndarray:
         """int64 flat cells of a shortest path from the source to `cell` (source first)."""
         cell = int(cell)
-        if self._done is None or not self._done[cell]:
+        if self._result is None or not self._result.state[cell] & DONE:
             self._search(stop_cells=[cell])
-        if not self._done[cell]:
+        if not self._result.state[cell] & DONE:
             raise ValueError(f"cell {divmod(cell, self.traversable.shape[1])} is not reachable")
-        out = np.empty(self._parent.size, dtype=np.int64)
-        n = trace_path(self._parent, cell, out)
+        out = np.empty(self._result.parent.size, dtype=np.int64)
+        n = trace_path(self._result.parent, cell, out)
         return out[:n].copy()
 
 
