@@ -3,7 +3,8 @@
 #   tbde-train preset=cpu_small                 the small preset: 2-core CPU, <= 15 min (make run)
 #   tbde-train                                  the paper's setting (222x222 maps, 4x512 Transformer; GPU advised)
 #   tbde-train env.n_robots=3 env.comm_range_m=8 model=cnn model.memory=none collector.workers=2
-#   tbde-train resume=runs/train/<run>/checkpoints/last.pt trainer.episodes=40000     continue a run
+#   tbde-train resume=runs/train/<run> trainer.episodes=40000     continue a run (its newest checkpoint, in its folder)
+#   tbde-train collector=ray collector.workers=8 ray.address=auto  collect on a Ray cluster (`ray start --head`)
 defaults:
   - train_schema
   - env: default

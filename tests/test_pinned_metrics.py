@@ -67,12 +67,15 @@ def test_tiny_training_run_is_pinned(tmp_path, one_thread):
     rows = list(csv.DictReader(open(out / "train.csv")))
     got = [(r["return"], r["time_s"], r["loss_actor"], r["loss_value"], r["updates"]) for r in rows]
     # re-pinned for decisions in turn by default (model.turns: one env step per deciding robot, so
-    # more frames and updates) and an LSTM that advances only on the robot's own decisions
+    # more frames and updates) and an LSTM that advances only on the robot's own decisions; then
+    # (issue 14) for the uniform slice sampler (the losses) and the checkpoint after episode 2's
+    # batch, after which every env starts a new episode (episodes 3 and 4; with
+    # trainer.slice_sampling=torchrl episodes 1-2 and their losses are the old ones)
     assert got == [
-        ("88.36", "0.20000000298023224", "0.02515", "0.00728", "1"),
-        ("6.46", "3.200000047683716", "0.07527", "0.00275", "2"),
-        ("-185.15", "2.700000047683716", "0.0417", "0.12494", "5"),
-        ("-166.33", "4.0", "0.00783", "0.12719", "8"),
+        ("88.36", "0.20000000298023224", "0.03432", "0.42327", "1"),
+        ("6.46", "3.200000047683716", "-0.05844", "0.16091", "2"),
+        ("-155.62", "3.799999952316284", "-0.06457", "0.03502", "5"),
+        ("-8.07", "3.0", "-0.03249", "0.02011", "6"),
     ]
     evals = [(r["time_s"], r["nf_time_s"], r["rf_time_s"]) for r in csv.DictReader(open(out / "eval.csv"))]
-    assert evals == [("2.6", "2.2", "2.0"), ("2.1", "2.2", "2.0"), ("3.05", "2.2", "2.0")]
+    assert evals == [("2.6", "2.2", "2.0"), ("2.6", "2.2", "2.0"), ("2.6", "2.2", "2.0")]

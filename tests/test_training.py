@@ -326,7 +326,7 @@ def test_nan_loss_stops_and_keeps_the_last_good_checkpoint(tmp_path, monkeypatch
         train(tiny_cfg(out, "trainer.episodes=50", "checkpoint.every_episodes=1", "eval.every_episodes=0"),
               out)
     kept = sorted((out / "checkpoints").glob("ep*.pt"))
-    assert kept and not (out / "checkpoints" / "last.pt").exists()
+    assert kept and (out / "checkpoints" / "last.pt").samefile(kept[-1]), "last.pt: the newest one"
     good = load_checkpoint(kept[-1])
     assert all(torch.isfinite(v).all() for v in good["actor"].values() if v.is_floating_point())
 

@@ -11,6 +11,7 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
 from tbde.cli.configs import CONFIG_DIR
+from tbde.training.checkpoints import resolve_resume, run_folder
 from tbde.training.config import TrainConfig
 from tbde.training.trainer import TrainingError, train
 
@@ -20,12 +21,22 @@ def to_train_config(cfg: DictConfig) -> TrainConfig:
     return OmegaConf.to_object(cfg)
 
 
+def output_folder(cfg: TrainConfig) -> pathlib.Path:
+    """``out=``; else a resumed run's own folder (it goes on there); else Hydra's new run folder."""
+    if cfg.out:
+        return pathlib.Path(cfg.out)
+    if cfg.resume:
+        folder = run_folder(resolve_resume(cfg.resume))
+        if folder is not None:
+            return folder
+    return pathlib.Path(HydraConfig.get().runtime.output_dir)
+
+
 @hydra.main(config_path=CONFIG_DIR, config_name="train", version_base="1.3")
 def main(cfg: DictConfig) -> None:
     try:
         typed = to_train_config(cfg)
-        out = pathlib.Path(typed.out) if typed.out else pathlib.Path(HydraConfig.get().runtime.output_dir)
-        summary = train(typed, out)
+        summary = train(typed, output_folder(typed))
     except (ValueError, TrainingError) as err:
         print(f"tbde-train: {err}", file=sys.stderr)
         sys.exit(2)

@@ -86,6 +86,8 @@ STEPS_TO_NEXT_OBS = (AGENTS, "steps_to_next_obs")
 VALID = ("collector", "mask")
 SLICE_END = ("collector", "slice_end")
 SEGMENT_END = ("collector", "segment_end")
+#: The collector's trajectory counter (not stored: it restarts with each collector).
+TRAJ_IDS = ("collector", "traj_ids")
 
 
 def agent_obs_keys(distances: bool = False) -> tuple[tuple[str, str, str], ...]:

@@ -2,19 +2,26 @@
 
 The file format itself (atomic save, format check, compatibility) is `tbde.modules.checkpoint`;
 here: the trainer's payload (weights online and target, optimisers, counters, the best
-evaluation, the baselines' evaluation episodes, every RNG state, optionally the replay buffer),
-restoring it, and pruning the periodic ones.
+evaluation, the baselines' evaluation episodes, the rows the run logs hold, every RNG state of
+the learner and of each collector worker, the replay buffer), restoring it, ``last.pt`` (a hard
+link to the newest checkpoint, so it never dangles and costs no copy), the run folder ``resume=``
+may name, and pruning the periodic ones.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import os
 import pathlib
 import random
+import re
+import shutil
 
 import torch
 
 from tbde.modules.checkpoint import CheckpointError, check_compatible, load_checkpoint
+
+LAST = "last.pt"
 
 
 def learned_state(loss) -> dict:
@@ -23,8 +30,8 @@ def learned_state(loss) -> dict:
     return {k: v for k, v in loss.state_dict().items() if k.split(".", 1)[0].endswith("_params")}
 
 
-def payload(trainer) -> dict:
-    env_states = None if trainer.env is None else [trainer.env.base_env.core.rng.bit_generator.state]
+def payload(trainer, replay: bool = True) -> dict:
+    """Everything a resumed run needs; ``replay``: with the replay buffer (if the config keeps it)."""
     out = {
         "config": dataclasses.asdict(trainer.cfg),
         "model": dataclasses.asdict(trainer.cfg.model),
@@ -37,16 +44,26 @@ def payload(trainer) -> dict:
         "best": dict(trainer.best),
         "nf_eval": trainer.held_out.nearest,
         "rf_eval": trainer.held_out.random,
+        "losses": dict(trainer.losses),
+        "last_eval_episode": trainer.last_eval_episode,
+        "log_rows": dict(trainer.log.rows),
         "rng": {
             "torch": torch.get_rng_state(),
             "python": random.getstate(),
-            "replay": None if trainer.replay_rng is None else trainer.replay_rng.get_state(),
-            "env": env_states,
+            "replay": None if _replay_rng(trainer) is None else _replay_rng(trainer).get_state(),
+            "env": trainer.env_states,  # per worker: {"env": numpy state, "torch": its process's}
         },
     }
-    if trainer.cfg.checkpoint.replay_buffer:
+    if replay and trainer.cfg.checkpoint.replay_buffer and trainer.learner.keeps_replay:
         out["replay"] = trainer.replay.state_dict()
     return out
+
+
+def worker_states(saved) -> list[dict] | None:
+    """The checkpoint's per-worker states (older checkpoints saved the env's numpy state alone)."""
+    if saved is None:
+        return None
+    return [s if s is None or "env" in s else {"env": s, "torch": None} for s in saved]
 
 
 def restore(trainer, ckpt: dict, source: str) -> None:
@@ -63,14 +80,27 @@ def restore(trainer, ckpt: dict, source: str) -> None:
     trainer.counters.update(ckpt["counters"])
     trainer.best.update(ckpt.get("best", {}))
     trainer.held_out.nearest, trainer.held_out.random = ckpt.get("nf_eval"), ckpt.get("rf_eval")
+    trainer.losses = dict(ckpt.get("losses", {}))
+    trainer.last_eval_episode = ckpt.get("last_eval_episode")
     rng = ckpt["rng"]
+    apply_rng(rng)
+    trainer.resume_rng = rng  # applied again once the collector is built (building it may draw)
+    trainer.env_states = worker_states(rng.get("env"))
+    if "replay" in ckpt:
+        trainer.replay.load_state_dict(ckpt["replay"])  # with a generator of its own
+    if rng.get("replay") is not None and _replay_rng(trainer) is not None:
+        _replay_rng(trainer).set_state(rng["replay"])
+
+
+def _replay_rng(trainer):
+    """The replay sampler's torch.Generator (loading a replay state replaces it)."""
+    return getattr(trainer.replay, "_rng", None)
+
+
+def apply_rng(rng: dict) -> None:
+    """The learner process's random states (torch, python) from a checkpoint."""
     torch.set_rng_state(rng["torch"])
     random.setstate(rng["python"])
-    trainer.env_rng_states = rng.get("env")
-    if rng.get("replay") is not None and trainer.replay_rng is not None:
-        trainer.replay_rng.set_state(rng["replay"])
-    if "replay" in ckpt:
-        trainer.replay.load_state_dict(ckpt["replay"])
 
 
 def init_actor(trainer, path: str) -> None:
@@ -86,6 +116,56 @@ def init_actor(trainer, path: str) -> None:
 
 
 def prune(folder: pathlib.Path, keep: int) -> None:
-    """Delete all but the newest ``keep`` periodic checkpoints (ep<N>.pt)."""
+    """Delete all but the newest ``keep`` periodic checkpoints (ep<N>.pt; last.pt keeps its own link)."""
     for old in sorted(folder.glob("ep*.pt"))[:-keep]:
         old.unlink()
+
+
+def link_last(path: pathlib.Path) -> pathlib.Path:
+    """Make ``last.pt`` beside ``path`` the same file (a hard link, or a copy where the file system
+    has none), replaced atomically: a kill at any point leaves the old or the new one."""
+    last = path.parent / LAST
+    tmp = path.parent / (LAST + ".link")
+    tmp.unlink(missing_ok=True)
+    try:
+        os.link(path, tmp)
+    except OSError:
+        shutil.copyfile(path, tmp)
+    os.replace(tmp, last)
+    return last
+
+
+def clean_partial(folder: pathlib.Path) -> None:
+    """Remove what a killed save left (the temporary files of `save_checkpoint` and `link_last`)."""
+    for stale in (*folder.glob("*.pt.tmp"), *folder.glob(LAST + ".link")):
+        stale.unlink(missing_ok=True)
+
+
+def _episode_of(path: pathlib.Path) -> int:
+    m = re.fullmatch(r"ep(\d+)\.pt", path.name)
+    return int(m.group(1)) if m else -1
+
+
+def resolve_resume(resume: str) -> pathlib.Path:
+    """The checkpoint ``resume=`` names: a file, or a run folder (its checkpoints/last.pt, else its
+    newest ep<N>.pt, which runs from before last.pt was kept current may lack)."""
+    path = pathlib.Path(resume)
+    if path.is_dir():
+        folder = path / "checkpoints" if (path / "checkpoints").is_dir() else path
+        if (folder / LAST).is_file():
+            return folder / LAST
+        periodic = sorted(folder.glob("ep*.pt"), key=_episode_of)
+        if periodic:
+            return periodic[-1]
+        raise ValueError(f"resume={resume!r}: no checkpoint in this folder (looked for "
+                         f"{folder / LAST} and {folder}/ep<N>.pt)")
+    if not path.is_file():
+        raise ValueError(f"resume={resume!r} does not exist (a checkpoint file, or a run folder "
+                         "holding checkpoints/last.pt)")
+    return path
+
+
+def run_folder(checkpoint: pathlib.Path) -> pathlib.Path | None:
+    """The run folder a checkpoint belongs to (<run>/checkpoints/<name>.pt), or None."""
+    parent = checkpoint.resolve().parent
+    return parent.parent if parent.name == "checkpoints" else None

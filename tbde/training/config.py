@@ -79,18 +79,45 @@ class TrainerConfig:
              self.actor_warmup_updates)
 
 
+COLLECTOR_BACKENDS = ("local", "ray")
+
+
 @dataclass
 class CollectorConfig:
-    """TorchRL collectors: Collector (workers: 1) or MultiSyncCollector (workers > 1 processes)."""
+    """TorchRL collectors, one env per worker. ``backend=local``: Collector (workers: 1) or
+    MultiSyncCollector (workers > 1 processes); ``backend=ray`` (``collector=ray``): RayCollector,
+    one remote collector per worker on the Ray cluster of ``ray.address``."""
 
+    backend: str = "local"
     frames_per_batch: int = 64  # decision steps per batch (over all workers)
     workers: int = 1
+    # ray: push the learner's weights to the remote collectors every this many update rounds
+    # (1: after each, as the local workers; more: less traffic, staler remote policies)
+    weight_sync_every: int = 1
+    cpus_per_worker: float = 1.0  # ray: CPUs each remote collector reserves
 
     def __post_init__(self):
+        one_of("collector.backend", self.backend, COLLECTOR_BACKENDS)
         need(self.frames_per_batch >= 1, "collector.frames_per_batch", ">= 1", self.frames_per_batch)
         need(self.workers >= 1, "collector.workers", ">= 1", self.workers)
         need(self.frames_per_batch % self.workers == 0, "collector.frames_per_batch",
              f"a multiple of collector.workers ({self.workers})", self.frames_per_batch)
+        need(self.weight_sync_every >= 1, "collector.weight_sync_every", ">= 1", self.weight_sync_every)
+        need(self.cpus_per_worker > 0, "collector.cpus_per_worker", "> 0", self.cpus_per_worker)
+
+
+@dataclass
+class RayConfig:
+    """The Ray cluster of ``collector=ray``: ``address`` of a running one (``ray start --head`` prints
+    it; "auto": the one on this machine), or null: a local Ray instance of ``num_cpus`` CPUs."""
+
+    address: str | None = None
+    num_cpus: int | None = None  # the local instance's CPUs (null: all); unused with an address
+
+    def __post_init__(self):
+        need(self.num_cpus is None or self.num_cpus >= 1, "ray.num_cpus", ">= 1 or null", self.num_cpus)
+        need(self.address is None or self.num_cpus is None, "ray.num_cpus",
+             "null with ray.address (the cluster has its own CPUs)", self.num_cpus)
 
 
 @dataclass
@@ -133,7 +160,9 @@ class PeriodicEvalConfig:
 class CheckpointConfig:
     every_episodes: int = 1000  # 0: only at the end
     keep: int = 3  # periodic checkpoints kept (last.pt and best.pt are always kept)
-    replay_buffer: bool = False  # also store the replay buffer (exact resume; ~1.2 GB at the paper's size)
+    # also store MADDPG's replay buffer: an exact resume (~1.2 GB per checkpoint at the paper's size;
+    # last.pt is a hard link to the newest, best.pt never holds it)
+    replay_buffer: bool = True
 
     def __post_init__(self):
         need(self.every_episodes >= 0, "checkpoint.every_episodes", ">= 0 (0: only at the end)",
@@ -148,7 +177,7 @@ class TrainConfig:
     seed: int = 0
     device: str = "auto"  # auto (cuda if available) | cpu | cuda | cuda:1
     map_size: int = 222
-    resume: str | None = None  # a checkpoint to continue from
+    resume: str | None = None  # a checkpoint, or a run folder (its checkpoints/last.pt), to continue
     init: str | None = None  # a checkpoint whose actor starts this new run (e.g. the shipped one)
     out: str | None = None  # None: Hydra's run folder
     progress: bool = True
@@ -157,6 +186,7 @@ class TrainConfig:
     algo: AlgoConfig = field(default_factory=MADDPGConfig)  # algo=maddpg | algo=ppo
     trainer: TrainerConfig = field(default_factory=TrainerConfig)
     collector: CollectorConfig = field(default_factory=CollectorConfig)
+    ray: RayConfig = field(default_factory=RayConfig)  # collector=ray's cluster
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     train_maps: TrainMapsConfig = field(default_factory=TrainMapsConfig)
     eval: PeriodicEvalConfig = field(default_factory=PeriodicEvalConfig)

@@ -33,6 +33,7 @@ class TrainingError(RuntimeError):
 
 
 class _Learner:
+    keeps_replay = False
     loss: torch.nn.Module
     actor_params: object
     critic_params: object
@@ -40,7 +41,6 @@ class _Learner:
     def __init__(self, cfg: TrainConfig, device):
         self.cfg, self.device = cfg, device
         self.updates = 0  # the trainer's count, kept in step by it (actor warm-up)
-        self.replay_rng = None
 
     def _optimisers(self) -> None:
         a = self.cfg.algo
@@ -69,6 +69,8 @@ class _Learner:
 
 
 class MADDPGLearner(_Learner):
+    keeps_replay = True  # its replay outlives a batch: checkpoints store it (PPO's is refilled each batch)
+
     def __init__(self, cfg: TrainConfig, actor, critic, map_shape, device):
         super().__init__(cfg, device)
         self.loss = MADDPGLoss(actor, critic, cfg.algo)
@@ -80,7 +82,6 @@ class MADDPGLearner(_Learner):
         t = cfg.trainer
         self.replay = make_replay_buffer(t.buffer_size, t.batch_size, t.slice_len, map_shape,
                                          seed=cfg.seed + 1, sampling=t.slice_sampling)
-        self.replay_rng = getattr(self.replay, "_rng", None)  # the sampler's torch.Generator
 
     def extend(self, batch) -> None:
         self.replay.extend(mark_segments(batch))

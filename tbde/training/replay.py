@@ -35,6 +35,7 @@ from tbde.envs.keys import (
     MEMORY,
     SEGMENT_END,
     TARGET_DISTANCE,
+    TRAJ_IDS,
 )
 
 #: Occupancy grids (0 unknown / 100 obstacle / 200 free) stored at 2 bits per cell.
@@ -135,9 +136,11 @@ def mark_segments(data: TensorDictBase) -> TensorDictBase:
     """Flatten a collector batch (…, T) to 1-D, marking the last step of each env's segment.
 
     The SliceSampler then never stitches one worker's segment to another's (or to the next batch).
+    The collector's trajectory ids are dropped: they count from 0 in a resumed run's new collector.
     """
     end = torch.zeros(data.shape, dtype=torch.bool, device=data.device)
     end[..., -1] = True
+    data = data.exclude(TRAJ_IDS)
     data.set(SEGMENT_END, end)
     return data.reshape(-1)
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import os
 import pathlib
 
 TRAIN_COLUMNS = [
@@ -22,29 +23,43 @@ def read_csv(path: pathlib.Path) -> list[dict]:
 
 
 def write_csv(path: pathlib.Path, columns: list[str], rows: list[dict]) -> None:
-    with open(path, "w", newline="") as f:
+    """Write the whole file through a temporary one: a kill leaves the old file or the new one."""
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w", newline="") as f:
         w = csv.DictWriter(f, columns)
         w.writeheader()
         w.writerows(rows)
+    os.replace(tmp, path)
+
+
+def _complete(row: dict, columns: list[str]) -> bool:
+    return all(row.get(c) is not None for c in columns) and None not in row  # a killed write cut it
 
 
 class RunLog:
     """Appends rows to train.csv / eval.csv (and logs them to wandb when ``logger.backend=wandb``).
 
-    ``resume_episode``: a resumed run into the same folder drops the rows past its checkpoint
-    (they are redone), so no row is repeated.
+    ``resume``: ``{"episode": N, "rows": {"train": n, "eval": m} | None, "source": folder | None}``
+    of the checkpoint a run resumes from. Each file keeps exactly the rows it held when the
+    checkpoint was written (the rows after it are redone, so none is repeated; a row a kill cut
+    off is dropped); a resumed run in another folder starts from the source run's rows.
     """
 
-    def __init__(self, out: pathlib.Path, logger, run_config, resume_episode: int | None):
+    def __init__(self, out: pathlib.Path, logger, run_config, resume: dict | None):
         self.out = out
         self.files = {"train": out / "train.csv", "eval": out / "eval.csv"}
         self.columns = {"train": TRAIN_COLUMNS, "eval": EVAL_COLUMNS}
+        self.rows = {}
         for kind, path in self.files.items():
-            if resume_episode is not None and path.exists():
-                keep = [r for r in read_csv(path) if int(float(r["episode"])) <= resume_episode]
+            if resume is not None:
+                origin = path
+                if not path.exists() and resume.get("source") is not None:
+                    origin = pathlib.Path(resume["source"]) / path.name
+                keep = self._kept(origin, kind, resume) if origin.exists() else []
                 write_csv(path, self.columns[kind], keep)
             elif not path.exists():
                 write_csv(path, self.columns[kind], [])
+            self.rows[kind] = len(read_csv(path))
         self.wandb = None
         if logger.backend == "wandb":
             import wandb
@@ -57,9 +72,19 @@ class RunLog:
                 reinit="finish_previous",
             )
 
+    def _kept(self, path: pathlib.Path, kind: str, resume: dict) -> list[dict]:
+        rows = read_csv(path)
+        counted = (resume.get("rows") or {}).get(kind)
+        if counted is not None:
+            return rows[:counted]
+        # a checkpoint from before row counts: its episode, and only whole rows
+        return [r for r in rows if _complete(r, self.columns[kind])
+                and int(float(r["episode"])) <= resume["episode"]]
+
     def write(self, kind: str, row: dict) -> None:
         with open(self.files[kind], "a", newline="") as f:
             csv.DictWriter(f, self.columns[kind]).writerow({k: row.get(k, "") for k in self.columns[kind]})
+        self.rows[kind] += 1
         if self.wandb is not None:
             self.wandb.log(
                 {f"{kind}/{k}": v for k, v in row.items() if k != "episode" and v != ""},

@@ -8,8 +8,14 @@ every ``eval.every_episodes`` the greedy policy explores the held-out maps again
 random frontier; every ``checkpoint.every_episodes`` a checkpoint is written.
 
 Run folder: ``train.csv`` (one row per episode), ``eval.csv``, ``learning_curve.png``,
-``checkpoints/`` (``ep<N>.pt``, ``best.pt`` for the best evaluation, ``last.pt`` at the end),
-``config.yaml`` and ``wandb/`` (offline).
+``checkpoints/`` (``ep<N>.pt``, ``best.pt`` for the best evaluation, ``last.pt``: the newest
+checkpoint), ``config.yaml`` and ``wandb/`` (offline).
+
+Kill-safe: a periodic checkpoint is written at the end of the collector batch in which the episode
+count reaches a multiple of ``checkpoint.every_episodes`` (``ep<N>.pt`` with N the count then),
+after that batch's episodes are logged; it holds everything the run goes on from (the replay
+too), then every worker's env starts a new episode (`tbde.training.collectors.restart`), so a run
+resumed from it (``resume=<run folder>``, after a ``kill -9``) repeats what this one does next.
 """
 
 from __future__ import annotations
@@ -24,13 +30,12 @@ from collections import deque
 import numpy as np
 import torch
 from omegaconf import OmegaConf
-from torchrl.collectors import MultiSyncCollector
 
 from tbde.envs.keys import DONE, EPISODE_REWARD, METRICS, TERMINATED, next_key
 from tbde.modules.checkpoint import check_compatible, load_checkpoint, save_checkpoint
 from tbde.modules.factory import action_mask_key, build_actor_critic, decides_in_turn, env_candidates
 from tbde.training import checkpoints
-from tbde.training.collectors import EnvFactory, make_collector, worker_seed
+from tbde.training import collectors as coll
 from tbde.training.config import TrainConfig
 from tbde.training.held_out import HeldOutEvaluation
 from tbde.training.learners import TrainingError, make_learner
@@ -61,13 +66,14 @@ class Trainer:
         self.map_shape = (cfg.map_size, cfg.map_size)
         ckpt = None
         if cfg.resume:
-            ckpt = load_checkpoint(cfg.resume)
+            self.resume_path = checkpoints.resolve_resume(cfg.resume)
+            ckpt = load_checkpoint(self.resume_path)
             check_compatible(ckpt, self.model_dict(), self.n, self.map_shape,
-                             source=f"checkpoint {cfg.resume}")
+                             source=f"checkpoint {self.resume_path}")
         elif (out / "train.csv").exists() and read_csv(out / "train.csv"):
             raise ValueError(
                 f"run folder {str(out)!r} already holds a run (train.csv); pass "
-                f"resume={out / 'checkpoints' / 'last.pt'} to continue it, or choose another out="
+                f"resume={out} to continue it, or choose another out="
             )
         random.seed(cfg.seed)
         torch.manual_seed(cfg.seed)
@@ -84,18 +90,24 @@ class Trainer:
         self.learner = make_learner(cfg, self.actor, self.critic, self.map_shape, self.device)
         # the learner's parts, as the checkpoints store them
         self.loss, self.replay = self.learner.loss, self.learner.replay
-        self.replay_rng = self.learner.replay_rng
         self.opt_actor, self.opt_critic = self.learner.opt_actor, self.learner.opt_critic
-        self.counters = {"episodes": 0, "frames": 0, "updates": 0, "wall_s": 0.0}
+        self.counters = {"episodes": 0, "frames": 0, "updates": 0, "rounds": 0, "wall_s": 0.0}
         self.best = {"time_s": math.inf, "episode": None}
-        self.env = None
-        self.env_rng_states = None
+        self.env_states = None  # every collector worker's random states at the last checkpoint
+        self.resume_rng = None
+        self.losses: dict = {}
         self.last_eval_episode = None
+        self.ray = None
+        resume = None
         if ckpt is not None:
-            checkpoints.restore(self, ckpt, str(cfg.resume))
+            checkpoints.restore(self, ckpt, str(self.resume_path))
+            source = checkpoints.run_folder(self.resume_path)
+            resume = {"episode": self.counters["episodes"], "rows": ckpt.get("log_rows"),
+                      "source": None if source is None or source == out.resolve() else source}
+            checkpoints.clean_partial(out / "checkpoints")
         elif cfg.init:
             checkpoints.init_actor(self, cfg.init)
-        self.log = RunLog(out, cfg.logger, cfg, self.counters["episodes"] if ckpt is not None else None)
+        self.log = RunLog(out, cfg.logger, cfg, resume)
         OmegaConf.save(OmegaConf.structured(cfg), out / "config.yaml")
 
     def model_dict(self) -> dict:
@@ -113,48 +125,68 @@ class Trainer:
         if self.counters["episodes"] >= t.episodes:
             raise ValueError(f"the checkpoint already has {self.counters['episodes']} episodes; raise "
                              "trainer.episodes= above it to train on")
-        collector = self.start_collector()
         self.clock = _Clock(self.counters["wall_s"], t.max_minutes)
         self.recent = {"return": deque(maxlen=20), "time_s": deque(maxlen=20)}
-        self.losses: dict = {}
         bar = _progress(self.cfg.progress, t.episodes, self.counters["episodes"])
-        stop = "episodes"
-        if self.counters["episodes"] == 0:
-            self.warm_start()
-        if self.cfg.eval.every_episodes and self.counters["episodes"] == 0:
-            self.evaluate()  # the untrained (or warm-started) greedy policy: the curve's starting point
+        stop, due = "episodes", False
+        collector = None
         try:
+            collector = self.start_collector()
+            if self.counters["episodes"] == 0:
+                self.warm_start()
+            if self.cfg.eval.every_episodes and self.counters["episodes"] == 0:
+                self.evaluate()  # the untrained (or warm-started) greedy policy: the curve's starting point
             for batch in collector:
                 self.extend(batch)
                 if self.ready_to_update():
                     self.update_many(collector)
+                due = False
                 for step in finished_episodes(batch):
                     self.log_episode(step)
-                    self.periodic_work()
+                    due = self.periodic_work() or due
                     _show(bar, self)
                     if self.counters["episodes"] >= t.episodes:
                         break
                 if self.counters["episodes"] >= t.episodes:
                     break
+                if due:
+                    self.checkpoint(collector)
+                    due = False
                 if self.clock.spent():
                     stop = "max_minutes"
                     break
+            _, self.env_states = coll.snapshot(collector)
         finally:
-            collector.shutdown()
+            if collector is not None:
+                collector.shutdown()
+            if self.ray is not None:
+                self.ray.close()
             if bar is not None:
                 bar.close()
-        return self.finish(stop)
+        return self.finish(stop, due)
 
     # ------------------------------------------------------------------ its steps
     def start_collector(self):
-        states = self.env_rng_states
+        """The collector; resumed, its workers get the checkpoint's random states back."""
+        c = self.cfg.collector
+        if c.backend == "ray":
+            from tbde.training.ray_collector import RayRuntime
+
+            self.ray = RayRuntime(self.cfg.ray)
+        m, seed = self.cfg.model, self.cfg.seed
         factories = [
-            EnvFactory(self.train_maps, self.cfg.env, self.actor, self.n, worker_seed(self.cfg.seed, w),
-                       states[w] if states is not None and w < len(states) else None,
-                       candidates=env_candidates(self.cfg.model), turns=decides_in_turn(self.cfg.model))
-            for w in range(self.cfg.collector.workers)
+            coll.EnvFactory(self.train_maps, self.cfg.env, self.actor, self.n, coll.worker_seed(seed, w),
+                            candidates=env_candidates(m), turns=decides_in_turn(m))
+            for w in range(c.workers)
         ]
-        collector, self.env = make_collector(self.cfg.collector, factories, self.actor, self.device)
+        collector = coll.make_collector(c, self.cfg.ray, factories, self.actor, self.device)
+        if self.resume_rng is not None:  # as right after the checkpoint in the run it continues
+            checkpoints.apply_rng(self.resume_rng)
+            states = list(self.env_states or [])[: c.workers]
+            sd, _ = coll.snapshot(collector)
+            coll.restart(collector, sd, states + [None] * (c.workers - len(states)))
+            coll.sync_weights(collector, self.actor)
+            self.resume_rng = None
         return collector
 
     def warm_start(self) -> None:
@@ -185,8 +217,9 @@ class Trainer:
             raise TrainingError(f"{err} (episode {self.counters['episodes']}); the last good checkpoint "
                                 f"is kept in {self.out / 'checkpoints'}") from None
         self.counters["updates"] = self.learner.updates
-        if isinstance(collector, MultiSyncCollector):
-            collector.update_policy_weights_()
+        self.counters["rounds"] += 1
+        if self.counters["rounds"] % self.cfg.collector.weight_sync_every == 0:
+            coll.sync_weights(collector, self.actor)
 
     def log_episode(self, step) -> None:
         """One train.csv row from the finished episode's last step."""
@@ -207,14 +240,26 @@ class Trainer:
         self.recent["return"].append(ret)
         self.recent["time_s"].append(row["time_s"])
 
-    def periodic_work(self) -> None:
+    def periodic_work(self) -> bool:
+        """The evaluation due at this episode; whether a checkpoint is due (at the batch's end)."""
         ep = self.counters["episodes"]
         every_eval, every_ckpt = self.cfg.eval.every_episodes, self.cfg.checkpoint.every_episodes
         if every_eval and ep % every_eval == 0:
             self.evaluate()
-        if every_ckpt and ep % every_ckpt == 0:
-            self.save(f"ep{ep:07d}.pt")
-            checkpoints.prune(self.out / "checkpoints", self.cfg.checkpoint.keep)
+        return bool(every_ckpt) and ep % every_ckpt == 0
+
+    def checkpoint(self, collector) -> None:
+        """ep<N>.pt and last.pt between two batches, then every worker starts a new episode."""
+        sd, self.env_states = coll.snapshot(collector)
+        self.save_periodic()
+        coll.restart(collector, sd, self.env_states)
+        coll.sync_weights(collector, self.actor)
+
+    def save_periodic(self) -> pathlib.Path:
+        path = self.save(f"ep{self.counters['episodes']:07d}.pt")
+        checkpoints.link_last(path)
+        checkpoints.prune(self.out / "checkpoints", self.cfg.checkpoint.keep)
+        return path
 
     def evaluate(self) -> None:
         """The greedy policy on the held-out maps: an eval.csv row, best.pt when it is the best."""
@@ -225,17 +270,21 @@ class Trainer:
                                 **{k: round(v, 4) for k, v in res.items()}})
         if res["time_s"] < self.best["time_s"]:
             self.best = {"time_s": res["time_s"], "episode": ep}
-            self.save("best.pt")
+            self.save("best.pt", replay=False)  # a model to keep, not a point to resume from
         plot_learning_curve(self.out)
 
-    def save(self, name: str) -> pathlib.Path:
-        return save_checkpoint(self.out / "checkpoints" / name, checkpoints.payload(self))
+    def save(self, name: str, replay: bool = True) -> pathlib.Path:
+        return save_checkpoint(self.out / "checkpoints" / name, checkpoints.payload(self, replay))
 
-    def finish(self, stop: str) -> dict:
+    def finish(self, stop: str, due: bool = False) -> dict:
         self.counters["wall_s"] = self.clock.wall_s()
         if self.cfg.eval.every_episodes and self.last_eval_episode != self.counters["episodes"]:
             self.evaluate()
-        last = self.save("last.pt")
+        last = self.out / "checkpoints" / checkpoints.LAST
+        if due:
+            self.save_periodic()
+        else:
+            self.save(checkpoints.LAST)
         plot_learning_curve(self.out)
         summary = {"stop": stop, "checkpoint": str(last), **self.counters,
                    "best_eval_time_s": self.best["time_s"], "best_episode": self.best["episode"]}
