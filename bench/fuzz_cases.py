@@ -77,7 +77,7 @@ def _draw_map(rng, min_side: int, max_side: int) -> dict:
 def _draw_config(rng, extent_m: float, resolution: float) -> dict:
     """A valid WorldConfig's fields; the ranges follow the map's extent so most episodes have work to do.
     The world refuses a robot that moves more than a cell per tick or a LiDAR that does not reach 1.42
-    cells past the robot (a fuzz finding): those two are brought into range after the draws."""
+    cells past twice the robot's radius (fuzz findings): those two are brought into range after the draws."""
     r = rng.random
     reward = {"kind": str(rng.choice(["paper", "time"])), "new_area": _u(rng, 0, 2),
               "repeat_area": _u(rng, 0, 2), "time": _u(rng, 0, 2), "decision": _u(rng, 0, 2),
@@ -99,7 +99,7 @@ def _draw_config(rng, extent_m: float, resolution: float) -> dict:
         "reward": reward,
     }
     config["speed_mps"] = min(config["speed_mps"], math.floor(1000 * resolution / config["dt_s"]) / 1000)
-    least = config["robot_radius_m"] + 1.5 * resolution
+    least = 2 * config["robot_radius_m"] + 1.5 * resolution
     config["sensor_range_m"] = max(config["sensor_range_m"], math.ceil(1000 * least) / 1000)
     return config
 

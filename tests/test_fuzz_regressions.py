@@ -25,7 +25,7 @@ def _case(fuzz_seed: int, world_seed: int, map_spec: dict, **config) -> dict:
 #: and checks its path only after each tick's scan, so it could end a tick nearer than its radius to an
 #: obstacle: a LiDAR that does not reach one cell past the robot's radius (451), or a step per tick that
 #: carries the robot round a corner it could not see behind (297: 4 cells a tick, 221: 21). The world now
-#: refuses both (a robot moves at most one cell per tick; its LiDAR reaches 1.42 cells past its body).
+#: refuses both (a robot moves at most one cell per tick; its LiDAR reaches 2 radii + 1.42 cells).
 UNSEEN_CLEARANCE = {
     451: _case(451, 299548237, {"kind": "image", "seed": 409600247, "resolution": 0.1, "pattern": "noise",
                                 "format": "png_rgb", "negate": True, "unknown": 0.006, "size": [70, 31],
@@ -55,7 +55,7 @@ def _keeping_up(case: dict) -> dict:
     config, res = dict(case["config"]), case["map"]["resolution"]
     config["speed_mps"] = min(config["speed_mps"], math.floor(1000 * res / config["dt_s"]) / 1000)
     config["sensor_range_m"] = max(config["sensor_range_m"],
-                                   math.ceil(1000 * (config["robot_radius_m"] + 1.5 * res)) / 1000)
+                                   math.ceil(1000 * (2 * config["robot_radius_m"] + 1.5 * res)) / 1000)
     return {**case, "config": config}
 
 

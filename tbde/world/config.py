@@ -159,13 +159,15 @@ def _check_int(name: str, value, lo: int, hi: int) -> None:
 
 
 def check_sensing(config: WorldConfig, resolution: float) -> None:
-    """On a map of ``resolution`` m, a robot must scan every cell it enters and see past its own body;
-    otherwise it can end a tick overlapping an obstacle it never saw (found by bench/fuzz.py)."""
+    """On a map of ``resolution`` m, a robot must scan every cell it enters and see well past its own body.
+    Its planner counts unknown cells as free, so a robot whose LiDAR barely clears its footprint can step
+    next to an obstacle its last scan could not see (bench/fuzz.py found it below twice the radius plus a
+    diagonal cell; the paper's robots see 80 times their radius)."""
     step = config.speed_mps * config.dt_s / resolution
     if step > 1 + 1e-9:
         raise ConfigError(f"speed_mps * dt_s must be at most the map resolution {resolution} m (one cell per "
                           f"tick), got {config.speed_mps} * {config.dt_s}")
-    least = config.robot_radius_m / resolution + math.sqrt(2)
+    least = 2 * config.robot_radius_m / resolution + math.sqrt(2)
     if config.sensor_range_m / resolution < least:
-        raise ConfigError(f"sensor_range_m must be at least robot_radius_m + 1.42 cells "
+        raise ConfigError(f"sensor_range_m must be at least 2 * robot_radius_m + 1.42 cells "
                           f"({least * resolution:.3f} m on this map), got {config.sensor_range_m}")
