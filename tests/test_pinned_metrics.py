@@ -68,14 +68,14 @@ def test_tiny_training_run_is_pinned(tmp_path, one_thread):
     got = [(r["return"], r["time_s"], r["loss_actor"], r["loss_value"], r["updates"]) for r in rows]
     # re-pinned for decisions in turn by default (model.turns: one env step per deciding robot, so
     # more frames and updates) and an LSTM that advances only on the robot's own decisions; then
-    # (issue 14) for the uniform slice sampler (the losses) and the checkpoint after episode 2's
-    # batch, after which every env starts a new episode (episodes 3 and 4; with
-    # trainer.slice_sampling=torchrl episodes 1-2 and their losses are the old ones)
+    # (issue 14) for episodes that end only when nothing reachable is left to see (the world), the
+    # uniform slice sampler (the losses) and the checkpoint after episode 2's batch, after which
+    # every env starts a new episode
     assert got == [
-        ("88.36", "0.20000000298023224", "0.03432", "0.42327", "1"),
-        ("6.46", "3.200000047683716", "-0.05844", "0.16091", "2"),
-        ("-155.62", "3.799999952316284", "-0.06457", "0.03502", "5"),
-        ("-8.07", "3.0", "-0.03249", "0.02011", "6"),
+        ("-25.93", "7.800000190734863", "0.06557", "0.1472", "2"),
+        ("-95.03", "8.100000381469727", "0.04508", "0.00216", "4"),
+        ("-132.72", "6.5", "0.05398", "0.00247", "7"),
+        ("-32.47", "6.400000095367432", "0.0688", "0.00166", "8"),
     ]
     evals = [(r["time_s"], r["nf_time_s"], r["rf_time_s"]) for r in csv.DictReader(open(out / "eval.csv"))]
-    assert evals == [("2.6", "2.2", "2.0"), ("2.6", "2.2", "2.0"), ("2.6", "2.2", "2.0")]
+    assert evals == [("5.95", "4.2", "6.35"), ("6.1", "4.2", "6.35"), ("5.35", "4.2", "6.35")]
