@@ -123,6 +123,6 @@ def test_a_robot_that_outruns_or_outgrows_its_lidar_is_refused():
     grid = rooms_map()
     with pytest.raises(ConfigError, match=r"speed_mps \* dt_s must be at most the map resolution 0.1 m"):
         ExplorationWorld(grid, WorldConfig(speed_mps=1.5))  # 1.5 cells a tick
-    with pytest.raises(ConfigError, match="sensor_range_m must be at least robot_radius_m"):
+    with pytest.raises(ConfigError, match=r"at least 2 \* robot_radius_m \+ 1.42 cells \(0.441 m"):
         ExplorationWorld(grid, WorldConfig(sensor_range_m=0.4, robot_radius_m=0.15))
     ExplorationWorld(grid, WorldConfig(sensor_range_m=0.45, robot_radius_m=0.15, speed_mps=2.0, dt_s=0.05))
