@@ -153,7 +153,7 @@ def table_markdown(rows: list[dict], baselines=(BASELINE,)) -> str:
                     for key in ("time_s", "distance_m")
                 ]
                 exhausted = sum(int(r.get("exhausted") or 0) for r in eps)
-                truncated = sum(int(r["truncated"]) for r in eps)
+                truncated = sum(int(r.get("truncated") or 0) for r in eps)
                 ended = f" ({exhausted} exhausted, {truncated} truncated)" if len(ok) < len(eps) else ""
                 lines.append(
                     f"| {n} | {method} | {len(eps)} | {len(ok) / len(eps):.0%}{ended} | "
