@@ -18,11 +18,11 @@ SIZE = 40
 
 @pytest.fixture(scope="module")
 def truncated_episode(tiny_maps, tiny_world):
-    """One episode cut by a 5 s cap, as a (1, T) slice: ((actor, critic), batch)."""
+    """One episode cut by a 2 s cap, as a (1, T) slice: ((actor, critic), batch)."""
     torch.manual_seed(0)
     model = ModelConfig(d_model=16, n_layers=1, n_heads=2, mlp_hidden=[16], lstm_hidden=16, memory="none")
     actor, critic = build_actor_critic(model, (SIZE, SIZE), 2)
-    env = ExplorationEnv(tiny_maps, tiny_world(max_time_s=5.0), seed=0)
+    env = ExplorationEnv(tiny_maps, tiny_world(max_time_s=2.0), seed=0)
     env = TransformedEnv(env, Compose(InitTracker()))
     data = env.rollout(100, actor, break_when_any_done=True)
     assert bool(data[next_key(TRUNCATED)][-1]) and not data[next_key(ACTING)][-1].any(), "a time-out"

@@ -15,7 +15,7 @@ SLICE, BATCH = 8, 64
 LENGTHS = [1, 2, 3, 5, 8, 13, 21, 40, 3, 30, 1, 17, 9, 60, 4, 25]
 
 
-def _buffer(sampling: str):
+def _buffer(sampling: str, batch: int = BATCH):
     ends = np.zeros(sum(LENGTHS), dtype=bool)
     ends[np.cumsum(LENGTHS) - 1] = True
     n = len(ends)
@@ -23,13 +23,14 @@ def _buffer(sampling: str):
                                 "truncated": torch.zeros(n, 1, dtype=torch.bool)},
                        "step": torch.arange(n), "is_init": torch.zeros(n, 1, dtype=torch.bool)},
                       batch_size=[n])
-    rb = make_replay_buffer(n, BATCH, SLICE, (4, 4), seed=0, sampling=sampling)
+    rb = make_replay_buffer(n, batch, SLICE, (4, 4), seed=0, sampling=sampling)
     rb.extend(mark_segments(data.unsqueeze(0)))
     return rb, n
 
 
-def _rates(sampling: str, batches: int):
-    rb, n = _buffer(sampling)
+def _rates(sampling: str, slices: int):
+    rb, n = _buffer(sampling, batch=64 * SLICE)  # 64 slices per draw: the draw's own cost amortised
+    batches = slices // 64
     hits = torch.zeros(n)
     for _ in range(batches):
         s = rb.sample()
@@ -44,7 +45,7 @@ def _per_fragment(rate):
 
 
 def test_every_stored_step_is_sampled_alike():
-    rate = _rates("uniform", 1500)  # ~240 hits per step: +-6.5 % noise
+    rate = _rates("uniform", 12000)  # slices: ~240 hits per step, +-6.5 % noise
     frags = _per_fragment(rate)
     means = np.array([r.mean() for r in frags.values()])
     assert np.all(np.abs(means - 1) < 0.2), dict(zip(LENGTHS, means.round(2), strict=True))
@@ -53,7 +54,7 @@ def test_every_stored_step_is_sampled_alike():
 
 
 def test_torchrl_sampler_is_what_the_uniform_one_fixes():
-    frags = _per_fragment(_rates("torchrl", 300))
+    frags = _per_fragment(_rates("torchrl", 2400))
     short = np.mean([r.mean() for r in frags.values() if len(r) <= 3])
     long = np.mean([r.mean() for r in frags.values() if len(r) >= 30])
     assert short > 2.5 * long  # fragments drawn uniformly: a 1-step one as often as a 60-step one

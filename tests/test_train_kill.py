@@ -140,3 +140,7 @@ def test_resume_takes_a_run_folder_and_names_the_field(tmp_path):
     checkpoints.link_last(old)
     assert resolve_resume(str(run)) == run / "checkpoints" / "last.pt"
     assert checkpoints.run_folder(resolve_resume(str(run))) == run.resolve()
+    # resumed in its own folder from ep300: ep320 belongs to the continuation it replaces
+    checkpoints.rewind(run / "checkpoints", old, 300)
+    assert sorted(p.name for p in (run / "checkpoints").iterdir()) == ["best.pt", "ep0000300.pt", "last.pt"]
+    assert os.path.samefile(run / "checkpoints" / "last.pt", old) and newer != old

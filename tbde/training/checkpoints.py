@@ -125,6 +125,8 @@ def link_last(path: pathlib.Path) -> pathlib.Path:
     """Make ``last.pt`` beside ``path`` the same file (a hard link, or a copy where the file system
     has none), replaced atomically: a kill at any point leaves the old or the new one."""
     last = path.parent / LAST
+    if last.exists() and os.path.samefile(path, last):
+        return last  # (a rename onto another link to the same file would do nothing)
     tmp = path.parent / (LAST + ".link")
     tmp.unlink(missing_ok=True)
     try:
@@ -139,6 +141,17 @@ def clean_partial(folder: pathlib.Path) -> None:
     """Remove what a killed save left (the temporary files of `save_checkpoint` and `link_last`)."""
     for stale in (*folder.glob("*.pt.tmp"), *folder.glob(LAST + ".link")):
         stale.unlink(missing_ok=True)
+
+
+def rewind(folder: pathlib.Path, resumed: pathlib.Path, episodes: int) -> None:
+    """A run resumed in its own folder from ``resumed`` (at ``episodes``): the periodic checkpoints
+    past it belong to the continuation it replaces (its rows are dropped too) and go; last.pt
+    becomes ``resumed``, so a kill before the next checkpoint resumes from there again."""
+    for later in folder.glob("ep*.pt"):
+        if _episode_of(later) > episodes:
+            later.unlink()
+    if resumed.name != LAST:
+        link_last(resumed)
 
 
 def _episode_of(path: pathlib.Path) -> int:

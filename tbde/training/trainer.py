@@ -102,8 +102,10 @@ class Trainer:
         if ckpt is not None:
             checkpoints.restore(self, ckpt, str(self.resume_path))
             source = checkpoints.run_folder(self.resume_path)
-            resume = {"episode": self.counters["episodes"], "rows": ckpt.get("log_rows"),
-                      "source": None if source is None or source == out.resolve() else source}
+            if source == out.resolve():  # it goes on in its own folder
+                checkpoints.rewind(out / "checkpoints", self.resume_path, self.counters["episodes"])
+                source = None
+            resume = {"episode": self.counters["episodes"], "rows": ckpt.get("log_rows"), "source": source}
             checkpoints.clean_partial(out / "checkpoints")
         elif cfg.init:
             checkpoints.init_actor(self, cfg.init)
