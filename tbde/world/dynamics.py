@@ -127,6 +127,22 @@ def path_blocked(known, path, start, stop, w, clearance) -> bool:
 
 
 @njit(cache=True, nogil=True)
+def turn_back_if_blocked(known, path, path_len, path_idx, seg_prog, i, w, clearance) -> None:
+    """Robot i, on its way into a cell where it no longer fits in its map `known` (its last scan found an
+    obstacle there), turns back to the cell it came from; new paths then start there (found by
+    bench/fuzz.py: it used to finish the segment and stand nearer than its radius to the obstacle)."""
+    k = path_idx[i]
+    if seg_prog[i] > 0 and k + 1 < path_len[i] and path_blocked(known, path[i], k + 1, k + 2, w, clearance):
+        a = path[i, k]
+        b = path[i, k + 1]
+        path[i, 0] = b
+        path[i, 1] = a
+        path_len[i] = 2
+        path_idx[i] = 0
+        seg_prog[i] = _segment_length(a, b, w) - seg_prog[i]
+
+
+@njit(cache=True, nogil=True)
 def advance(
     truth, maps, dead, own, global_map, global_dead, stamp, step_id,
     path, path_len, path_idx, seg_prog, goal, status, reason, distance, net_mask,

@@ -85,8 +85,7 @@ class ExplorationWorld(WorldQueries):
         self._start_cells = self._start_region()
         self._reset_state()
         self._started = False
-        # Cumulative wall seconds per part, for bench/sim_speed.py: the compiled tick loop
-        # (motion, communication, scans), frontier extraction, and path planning.
+        # Wall seconds per part for bench/sim_speed.py: tick loop (motion, scans), frontiers, planning.
         self.timings = {"ticks": 0.0, "frontiers": 0.0, "planning": 0.0}
         self._planner.timings = self.timings
 
@@ -325,6 +324,8 @@ class ExplorationWorld(WorldQueries):
             robot = int(robot)
             self._reason[robot] = dyn.NO_REASON
             goal = int(self._goal[robot])
+            dyn.turn_back_if_blocked(self._maps[robot], self._path, self._path_len, self._path_idx,
+                                     self._seg_prog, robot, self.w, self._clearance)
             paths = self._index.paths(robot, self._anchor(robot))
             if paths.can_reach(goal):
                 self._set_path(robot, paths.path_to(goal))
@@ -358,6 +359,8 @@ class ExplorationWorld(WorldQueries):
             robot = int(robot)
             if self._reason[robot] == dyn.REACHED and self._goal[robot] >= 0 and self._goal_live(robot):
                 self._mark_dead(robot)
+            dyn.turn_back_if_blocked(self._maps[robot], self._path, self._path_len, self._path_idx,
+                                     self._seg_prog, robot, self.w, self._clearance)
             targets = self._index.robot_targets(robot, self._anchor(robot), self._min_size)
             self._goal[robot] = -1
             if len(targets):
@@ -382,11 +385,8 @@ class ExplorationWorld(WorldQueries):
         self._index.touch([*members, self.n], cells)
 
     def _check_done(self) -> bool:
-        """Exact check: is any frontier cluster of the global map reachable by some robot?
-
-        When only clusters smaller than `min_frontier_size` are left, they count from now on and
-        the robots waiting for a target look again, so the team stops only when nothing
-        reachable is left to see."""
+        """Exact check: is any frontier cluster of the global map reachable by some robot? Once only
+        clusters under `min_frontier_size` are left they count, and the waiting robots look again."""
         t0 = time.perf_counter()
         reachable = self._index.reach(self.n, [self._anchor(robot) for robot in range(self.n)])
         t1 = time.perf_counter()
