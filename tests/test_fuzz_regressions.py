@@ -65,3 +65,20 @@ def test_the_same_cases_with_sensing_that_keeps_up_break_no_invariant(fuzz_seed)
     tick, the time cap holds, reruns are identical."""
     result = fuzz.run_case(_keeping_up(UNSEEN_CLEARANCE[fuzz_seed]), rerun=True)
     assert result["status"] == "ok", result
+
+
+#: Seed 711 of the 10k run: a robot part way into a segment whose end its last scan had just found next to
+#: a wall finished the segment anyway (it now turns back to the cell it came from).
+TURN_BACK = {"seed": 711, "world_seed": 1337289165,
+             "map": {"kind": "image", "seed": 657895594, "resolution": 0.1, "pattern": "paper",
+                     "format": "png", "negate": False, "unknown": 0.027, "size": [31, 31],
+                     "n_obstacles": None},
+             "config": {"n_robots": 1, "sensor_range_m": 0.358, "comm_range_m": 1.527, "speed_mps": 2.431,
+                        "robot_radius_m": 0.103, "start_spread_m": 0.904, "dt_s": 0.04, "max_time_s": 108.889,
+                        "completion_coverage": 0.99, "frontier_pipeline": "robust", "min_frontier_size": 22},
+             "method": {"name": "random_frontier", "params": {"seed": 3}}}
+
+
+def test_a_robot_turns_back_from_a_cell_where_it_no_longer_fits():
+    result = fuzz.run_case(TURN_BACK, rerun=True)
+    assert result["status"] == "ok", result
