@@ -19,7 +19,6 @@ ignore cells marked *dead* (frontier cells a robot stood next to and could not c
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from functools import cached_property
 
 import cv2
@@ -33,17 +32,29 @@ PIPELINES = ("robust", "paper")
 CANNY_LOW, CANNY_HIGH = 600, 650  # the paper's thresholds
 
 
-@dataclass(frozen=True, eq=False)
 class FrontierTargets:
-    """One robot's candidate goals at one decision: the action space."""
+    """One robot's candidate goals at one decision: the action space.
 
-    cells: np.ndarray  # int64 (k,): flat index of each target cell
-    cluster_sizes: np.ndarray  # int64 (k,): frontier cells in the target's cluster
-    cluster_ids: np.ndarray  # int64 (k,): the cluster's label in `labels`
-    frontier: np.ndarray  # int64 (F,): flat index of every frontier cell (in no particular order)
-    frontier_labels: np.ndarray  # int32 (F,): the cluster label of each
-    shape: tuple[int, int]  # the map's (H, W)
-    paths: PathsFrom | None = None  # shortest paths from the robot, searched on demand
+    cells: int64 (k,), flat index of each target cell; cluster_sizes: int64 (k,), frontier cells in the
+    target's cluster; cluster_ids: int64 (k,), the cluster's label in `labels`; labels: int32 (H, W),
+    the cluster label of every frontier cell, 0 elsewhere; paths: shortest paths from the robot,
+    searched on demand. The labels may instead be given as the frontier cells (`frontier`, flat, in
+    any order), their labels (`frontier_labels`) and the map's `shape`; the image is then built only
+    when read.
+    """
+
+    def __init__(self, cells: np.ndarray, cluster_sizes: np.ndarray, cluster_ids: np.ndarray,
+                 labels: np.ndarray | None = None, paths: PathsFrom | None = None, *,
+                 frontier: np.ndarray | None = None, frontier_labels: np.ndarray | None = None,
+                 shape: tuple[int, int] | None = None):
+        self.cells, self.cluster_sizes, self.cluster_ids = cells, cluster_sizes, cluster_ids
+        self.paths = paths
+        if labels is not None:
+            self.__dict__["labels"] = labels
+            if frontier is None:
+                frontier = np.flatnonzero(labels)
+            frontier_labels, shape = labels.ravel()[frontier], labels.shape
+        self.frontier, self.frontier_labels, self.shape = frontier, frontier_labels, shape
 
     def __len__(self) -> int:
         return int(self.cells.size)
@@ -204,11 +215,8 @@ def frontier_targets(
     best[0] = -1  # label 0 is the background
     ids = np.flatnonzero(best >= 0)
     ids = ids[reachable.ravel()[best[ids]]]
-    out = FrontierTargets(cells=best[ids], cluster_sizes=sizes[ids], cluster_ids=ids.astype(np.int64),
-                          frontier=cells, frontier_labels=labels.ravel()[cells], shape=known.shape,
-                          paths=paths)
-    out.__dict__["labels"] = labels  # already built
-    return out
+    return FrontierTargets(cells=best[ids], cluster_sizes=sizes[ids], cluster_ids=ids.astype(np.int64),
+                           labels=labels, paths=paths, frontier=cells)
 
 
 @njit(cache=True, nogil=True)
