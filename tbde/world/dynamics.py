@@ -45,6 +45,37 @@ def scan_cell(path, path_len, path_idx, seg_prog, i, w) -> int:
 
 
 @njit(cache=True, nogil=True)
+def robot_cells(path, path_len, path_idx, seg_prog, w) -> np.ndarray:
+    """int64 (n, 2): the (row, col) every robot stands on (`scan_cell` of each)."""
+    n = path_len.shape[0]
+    out = np.empty((n, 2), dtype=np.int64)
+    for i in range(n):
+        q = scan_cell(path, path_len, path_idx, seg_prog, i, w)
+        out[i, 0] = q // w
+        out[i, 1] = q % w
+    return out
+
+
+@njit(cache=True, nogil=True)
+def heard_from(heard_cell, heard_goal, heard_tick, robot, tick, dt, w):
+    """What `robot` last heard from each teammate: (row, col) cells and goals (-1 where never heard or
+    no goal) and seconds since (inf where never)."""
+    n = heard_cell.shape[1]
+    cell = np.full((n, 2), -1, dtype=np.int64)
+    goal = np.full((n, 2), -1, dtype=np.int64)
+    age = np.full(n, np.inf)
+    for j in range(n):
+        c, g, t = heard_cell[robot, j], heard_goal[robot, j], heard_tick[robot, j]
+        if c >= 0:
+            cell[j, 0], cell[j, 1] = c // w, c % w
+        if g >= 0:
+            goal[j, 0], goal[j, 1] = g // w, g % w
+        if t >= 0:
+            age[j] = (tick - t) * dt
+    return cell, goal, age
+
+
+@njit(cache=True, nogil=True)
 def _move(path, path_len, path_idx, seg_prog, distance, i, step, w) -> bool:
     """Advance robot i by `step` cells along its path; True when it arrives at the end."""
     remaining = step

@@ -191,10 +191,13 @@ class Planner:
         if traversable.shape != self.shape:
             raise ValueError(f"traversable has shape {traversable.shape}, planner expects {self.shape}")
         size = self.shape[0] * self.shape[1]
-        src = np.atleast_1d(np.asarray(sources, dtype=np.int64))
-        if src.size == 0 or src.size > 8 or src.min() < 0 or src.max() >= size:
-            raise ValueError(f"sources must be 1 to 8 flat cell indices in [0, {size}), got {src}")
-        stop = np.zeros(0, dtype=np.int64) if stop_cells is None else np.asarray(stop_cells, dtype=np.int64)
+        if isinstance(sources, int) and 0 <= sources < size:  # the common case, checked cheaply
+            src = np.array([sources], dtype=np.int64)
+        else:
+            src = np.atleast_1d(np.asarray(sources, dtype=np.int64))
+            if src.size == 0 or src.size > 8 or src.min() < 0 or src.max() >= size:
+                raise ValueError(f"sources must be 1 to 8 flat cell indices in [0, {size}), got {src}")
+        stop = _NO_CELLS if stop_cells is None else np.asarray(stop_cells, dtype=np.int64)
         out = Search(np.empty(size, dtype=np.float64), np.empty(size, dtype=np.int64),
                      np.zeros(size, dtype=np.uint8), False)
         t0 = time.perf_counter()
@@ -210,6 +213,21 @@ class Planner:
         seen = out.state & SEEN != 0
         return (np.where(seen, out.dist, np.inf), np.where(seen, out.parent, -1),
                 (out.state & DONE != 0).view(np.uint8), out.complete)
+
+
+_NO_CELLS = np.zeros(0, dtype=np.int64)
+
+
+@njit(cache=True, nogil=True)
+def nearest_settled(cells, state, dist) -> int:
+    """Index into `cells` of the settled one with the least distance (ties: lowest cell); -1 if none."""
+    best = -1
+    for i in range(cells.size):
+        q = cells[i]
+        if state[q] & DONE and (best < 0 or dist[q] < dist[cells[best]]
+                                or (dist[q] == dist[cells[best]] and q < cells[best])):
+            best = i
+    return best
 
 
 class Search:
@@ -273,12 +291,7 @@ class PathsFrom:
             return -1
         if self._result is None or not self._result.complete:
             self._search(stop_cells=cells)
-        ok = self._result.done(cells)
-        if not ok.any():
-            return -1
-        idx = np.flatnonzero(ok)
-        order = np.lexsort((cells[idx], self._result.dist[cells[idx]]))
-        return int(idx[order[0]])
+        return int(nearest_settled(cells, self._result.state, self._result.dist))
 
     def path_to(self, cell: int) -> np.ndarray:
         """int64 flat cells of a shortest path from the source to `cell` (source first)."""

@@ -57,9 +57,7 @@ class WorldQueries:
 
     def cells(self) -> np.ndarray:
         """int64 (n, 2): the (row, col) cell each robot stands on."""
-        flat = np.array([dyn.scan_cell(self._path, self._path_len, self._path_idx, self._seg_prog, i, self.w)
-                         for i in range(self.n)], dtype=np.int64)
-        return np.stack([flat // self.w, flat % self.w], axis=1)
+        return dyn.robot_cells(self._path, self._path_len, self._path_idx, self._seg_prog, self.w)
 
     def positions(self) -> np.ndarray:
         """float64 (n, 2): each robot's exact (row, col) along its path, in cells."""
@@ -99,13 +97,9 @@ class WorldQueries:
         cell / goal: (n, 2) (row, col), -1 where never heard or no goal; age_s: (n,) seconds
         since it heard them, inf where never.
         """
-        cell, goal, tick = self._heard_cell[robot], self._heard_goal[robot], self._heard_tick[robot]
-
-        def rc(flat):
-            return np.where(flat[:, None] >= 0, np.stack([flat // self.w, flat % self.w], axis=1), -1)
-
-        age = np.where(tick >= 0, (self._tick - tick) * self.config.dt_s, np.inf)
-        return {"cell": rc(cell), "goal": rc(goal), "age_s": age}
+        cell, goal, age = dyn.heard_from(self._heard_cell, self._heard_goal, self._heard_tick, robot,
+                                         self._tick, self.config.dt_s, self.w)
+        return {"cell": cell, "goal": goal, "age_s": age}
 
     def decision_age_s(self) -> np.ndarray:
         """(n,) seconds since each robot last chose a goal (since the start before its first)."""
