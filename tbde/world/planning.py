@@ -81,10 +81,6 @@ def shortest_paths(
     # Each bucket is a FIFO queue (wavefront order keeps memory access local). Every push
     # strictly lowers dist[v] after a neighbour settles, so there are <= 8 per cell in all.
     tails = np.zeros(3, dtype=np.int64)
-    # Flat neighbour offsets; for diagonal k, side_a/side_b are the two cells beside the step.
-    offs = np.array([-w, w, -1, 1, -w - 1, -w + 1, w - 1, w + 1])
-    side_a = np.array([0, 0, 0, 0, -w, -w, w, w])
-    side_b = np.array([0, 0, 0, 0, -1, 1, -1, 1])
     for s in sources:
         dist[s] = 0.0
         parent[s] = -1
@@ -102,29 +98,54 @@ def shortest_paths(
             continue
         empty_levels = 0
         # Drain this bucket; pushes from it land in the next two buckets only.
+        b1 = b + 1 if b < 2 else 0
+        b2 = b1 + 1 if b1 < 2 else 0
+        next_level = level + 2.0
         head = 0
         while head < tails[b]:
             u = buckets[b, head]
             head += 1
+            su = state[u]
             du = dist[u]
-            if state[u] & DONE or int(du) != level:
+            if su & DONE or int(du) != level:
                 continue  # stale entry: u was improved, or settled from another copy
-            state[u] |= DONE
-            stopping |= state[u] & STOP != 0
+            state[u] = su | DONE
+            stopping |= su & STOP != 0
             ur = u // w
             uc = u - ur * w
-            interior = 0 < ur < h - 1 and 0 < uc < w - 1
-            for k in range(8):
-                if not interior:  # bounds checks on the map's border only
-                    vr = ur + _DR[k]
-                    vc = uc + _DC[k]
-                    if vr < 0 or vc < 0 or vr >= h or vc >= w:
-                        continue
-                v = u + offs[k]
+            if 0 < ur < h - 1 and 0 < uc < w - 1:  # interior: the 8 neighbours written out
+                nd = du + 1.0
+                nb = b1 if nd < next_level else b2
+                for v in (u - w, u + w, u - 1, u + 1):
+                    if trav[v] and not state[v] & DONE and (state[v] & SEEN == 0 or nd < dist[v]):
+                        dist[v] = nd
+                        parent[v] = u
+                        state[v] |= SEEN
+                        buckets[nb, tails[nb]] = v
+                        tails[nb] += 1
+                nd = du + SQRT2
+                nb = b1 if nd < next_level else b2
+                tn, ts, tw, te = trav[u - w], trav[u + w], trav[u - 1], trav[u + 1]
+                # A diagonal step needs a free cell beside it (no squeezing between two obstacles).
+                for v, side in ((u - w - 1, tn | tw), (u - w + 1, tn | te), (u + w - 1, ts | tw),
+                                (u + w + 1, ts | te)):
+                    if side and trav[v] and not state[v] & DONE and (state[v] & SEEN == 0 or nd < dist[v]):
+                        dist[v] = nd
+                        parent[v] = u
+                        state[v] |= SEEN
+                        buckets[nb, tails[nb]] = v
+                        tails[nb] += 1
+                continue
+            for k in range(8):  # on the map's border: with bounds checks
+                vr = ur + _DR[k]
+                vc = uc + _DC[k]
+                if vr < 0 or vc < 0 or vr >= h or vc >= w:
+                    continue
+                v = vr * w + vc
                 if trav[v] == 0 or state[v] & DONE:
                     continue
                 if k >= 4:
-                    if trav[u + side_a[k]] == 0 and trav[u + side_b[k]] == 0:
+                    if trav[ur * w + vc] == 0 and trav[vr * w + uc] == 0:
                         continue
                     nd = du + SQRT2
                 else:
@@ -133,9 +154,7 @@ def shortest_paths(
                     dist[v] = nd
                     parent[v] = u
                     state[v] |= SEEN
-                    nb = (b + 1) if nd < level + 1 + 1.0 else (b + 2)
-                    if nb >= 3:
-                        nb -= 3
+                    nb = b1 if nd < next_level else b2
                     buckets[nb, tails[nb]] = v
                     tails[nb] += 1
         tails[b] = 0
