@@ -3,7 +3,8 @@
 Episode i uses map seed and start seed `--seed` + i, so runs are reproducible. A warm-up episode per
 comm range runs first, so numba compilation is not measured. The wall time of an episode is that of
 `run_episode` (reset included, building the world excluded); its CPU time (this process, one thread)
-is reported beside it, as it suffers less from other programs on a shared machine. A table goes to
+is reported beside it, as it suffers less from other programs on a shared machine. Episodes run seed
+by seed through every size and comm range, so all of them meet the same load. A table goes to
 stderr; the last line of stdout is one JSON object with every figure (an unlimited comm range is
 null), including the curve of the median episode cost over map sides and its growth from 222.
 
@@ -166,9 +167,9 @@ def main() -> None:
 
     runs = {(s, c): [] for s in args.size for c in args.comm}
     bar = tqdm(total=len(runs) * args.episodes, unit="ep", file=sys.stderr)
-    for (size, comm), out in runs.items():
-        bar.set_postfix(size=size, comm=label(comm))
-        for i in range(args.episodes):
+    for i in range(args.episodes):  # seed by seed, so every size meets the same load on a shared machine
+        for (size, comm), out in runs.items():
+            bar.set_postfix(size=size, comm=label(comm))
             out.append(episode(size, comm, args.seed + i, args))
             bar.update()
     bar.close()

@@ -6,8 +6,8 @@ targets. Recomputing those for the whole map at every decision made a large map 
 decision than a small one. Here every map has a `MapIndex` that recomputes only the tiles
 (`tbde.world.tiles`) that the tick loop flagged as changed: scans, merges of teammates' maps, dead
 marks. The answers are exactly those of the from-scratch functions (`traversable_mask`,
-`reachable_from`, `frontier_targets`), which `WorldIndex(reference=True)` still runs, so tests can
-replay any episode both ways.
+`reachable_from`, `frontier_targets`), which a `WorldIndex` reset with `reference=True` (the world's
+`_reference` flag) runs instead, so tests can replay any episode both ways.
 """
 
 from __future__ import annotations
