@@ -114,8 +114,7 @@ def test_a_save_killed_mid_write_keeps_the_previous_checkpoint(tmp_path, monkeyp
     path = save_checkpoint(tmp_path / "last.pt", {"counters": {"episodes": 2}})
 
     def killed(obj, f, *args, **kwargs):
-        with open(f, "wb") as out:
-            out.write(b"\x80\x02partial")
+        f.write(b"\x80\x02partial")
         raise KeyboardInterrupt  # the process dies here
 
     monkeypatch.setattr(torch, "save", killed)

@@ -4,6 +4,10 @@ A checkpoint holds the run's resolved config, the model config with the team siz
 shape it was built for, the loss module's state (online and target actor and critic), the
 optimisers, the counters, every RNG state and (optionally) the replay buffer. ``load_policy``
 rebuilds just the actor for evaluation (``tbde-eval methods=[tbde_net] checkpoint=...``).
+
+Reading a checkpoint never runs code from it: a payload is tensors and plain data (dict, list, tuple,
+str, int, float, bool, None) only, and ``torch.load(weights_only=True)`` refuses any other object
+before building it, naming what the file asked for.
 """
 
 from __future__ import annotations
@@ -11,6 +15,8 @@ from __future__ import annotations
 import functools
 import os
 import pathlib
+import pickle
+import zipfile
 
 import torch
 
@@ -25,21 +31,54 @@ class CheckpointError(ValueError):
 
 
 def save_checkpoint(path: str | os.PathLike, payload: dict) -> pathlib.Path:
-    """Write ``payload`` to ``path`` (through a temporary file, so a crash leaves the old one)."""
+    """Write ``payload`` to ``path`` through a temporary file, synced before and after the rename, so a
+    crash (of the process or the machine) leaves the old file or the new one, never a torn one."""
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(path.suffix + ".tmp")
-    torch.save({"format": FORMAT, **payload}, tmp)
+    with tmp.open("wb") as f:
+        torch.save({"format": FORMAT, **payload}, f)
+        f.flush()
+        os.fsync(f.fileno())
     os.replace(tmp, path)
+    sync_folder(path.parent)
     return path
+
+
+def sync_folder(folder: pathlib.Path) -> None:
+    """fsync a folder, so a rename in it survives a power loss (where the file system can)."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:  # some file systems cannot sync a directory
+        pass
+    finally:
+        os.close(fd)
 
 
 def load_checkpoint(path: str | os.PathLike, map_location="cpu") -> dict:
     path = pathlib.Path(path)
+    if path.is_dir():
+        raise CheckpointError(f"checkpoint {str(path)!r} is a folder, not a checkpoint file "
+                              "(resume= takes a run folder; checkpoint= and init= take a .pt file)")
     if not path.is_file():
         raise CheckpointError(f"checkpoint {str(path)!r} does not exist")
+    if not zipfile.is_zipfile(path):  # torch.save writes a zip; a bare pickle is not read at all
+        raise CheckpointError(f"{str(path)!r} is not a TBDE checkpoint (not a whole torch.save zip archive: "
+                              "cut short, or another kind of file)")
     try:
-        ckpt = torch.load(path, map_location=map_location, weights_only=False)
+        ckpt = torch.load(path, map_location=map_location, weights_only=True)
+    except pickle.UnpicklingError as err:  # an object other than tensors and plain data: never built
+        foreign = torch.serialization.get_unsafe_globals_in_checkpoint(path)
+        if not foreign:
+            raise CheckpointError(f"checkpoint {str(path)!r} cannot be read: {err}") from None
+        listed = ", ".join(foreign[:5]) + (" ..." if len(foreign) > 5 else "")
+        raise CheckpointError(f"checkpoint {str(path)!r} was refused: it holds objects other than tensors "
+                              f"and plain data ({listed}), which could run code when loaded; TBDE "
+                              "checkpoints hold none") from None
     except Exception as err:  # a truncated or foreign file
         raise CheckpointError(f"checkpoint {str(path)!r} cannot be read: {err}") from err
     if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT:

@@ -17,9 +17,11 @@ import random
 import re
 import shutil
 
+import numpy as np
 import torch
 
 from tbde.modules.checkpoint import CheckpointError, check_compatible, load_checkpoint
+from tbde.world.types import EpisodeMetrics
 
 LAST = "last.pt"
 
@@ -42,8 +44,8 @@ def payload(trainer, replay: bool = True) -> dict:
         "optim": {"actor": trainer.opt_actor.state_dict(), "critic": trainer.opt_critic.state_dict()},
         "counters": dict(trainer.counters),
         "best": dict(trainer.best),
-        "nf_eval": trainer.held_out.nearest,
-        "rf_eval": trainer.held_out.random,
+        "nf_eval": metrics_state(trainer.held_out.nearest),
+        "rf_eval": metrics_state(trainer.held_out.random),
         "losses": dict(trainer.losses),
         "last_eval_episode": trainer.last_eval_episode,
         "log_rows": dict(trainer.log.rows),
@@ -57,6 +59,22 @@ def payload(trainer, replay: bool = True) -> dict:
     if replay and trainer.cfg.checkpoint.replay_buffer and trainer.learner.keeps_replay:
         out["replay"] = trainer.replay.state_dict()
     return out
+
+
+def metrics_state(episodes: list[EpisodeMetrics] | None) -> list[dict] | None:
+    """Episodes as plain data (a checkpoint holds tensors and plain data only: it loads weights_only)."""
+    if episodes is None:
+        return None
+    return [{k: v.tolist() if isinstance(v, np.ndarray) else v for k, v in dataclasses.asdict(m).items()}
+            for m in episodes]
+
+
+def metrics_from_state(saved: list[dict] | None) -> list[EpisodeMetrics] | None:
+    if saved is None:
+        return None
+    arrays = ("progress_t", "progress_coverage")
+    return [EpisodeMetrics(**{k: np.asarray(v, dtype=np.float64) if k in arrays else v for k, v in m.items()})
+            for m in saved]
 
 
 def worker_states(saved) -> list[dict] | None:
@@ -79,7 +97,8 @@ def restore(trainer, ckpt: dict, source: str) -> None:
     trainer.opt_critic.load_state_dict(ckpt["optim"]["critic"])
     trainer.counters.update(ckpt["counters"])
     trainer.best.update(ckpt.get("best", {}))
-    trainer.held_out.nearest, trainer.held_out.random = ckpt.get("nf_eval"), ckpt.get("rf_eval")
+    trainer.held_out.nearest = metrics_from_state(ckpt.get("nf_eval"))
+    trainer.held_out.random = metrics_from_state(ckpt.get("rf_eval"))
     trainer.losses = dict(ckpt.get("losses", {}))
     trainer.last_eval_episode = ckpt.get("last_eval_episode")
     rng = ckpt["rng"]

@@ -12,8 +12,8 @@ identically.
 
 from __future__ import annotations
 
+import io
 import os
-import pickle
 
 import torch
 from torchrl.collectors import Collector, MultiSyncCollector
@@ -77,7 +77,8 @@ class RunState(Transform):
 
 
 def unpack_state(packed) -> dict:
-    return pickle.loads(bytes(packed.cpu().numpy().tobytes()))
+    # tensors and plain data only, as a checkpoint: this state is saved in one
+    return torch.load(io.BytesIO(packed.cpu().numpy().tobytes()), weights_only=True)
 
 
 class EnvFactory:
@@ -134,7 +135,9 @@ def _state_key(env_sd) -> str:
 
 
 def _pack(state: dict) -> torch.Tensor:
-    return torch.frombuffer(bytearray(pickle.dumps(state)), dtype=torch.uint8)  # survives a TensorDict
+    buffer = io.BytesIO()
+    torch.save(state, buffer)
+    return torch.frombuffer(bytearray(buffer.getvalue()), dtype=torch.uint8)  # survives a TensorDict
 
 
 def snapshot(collector) -> tuple[object, list[dict]]:
