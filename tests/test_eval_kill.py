@@ -93,7 +93,8 @@ def test_kill_9_then_the_same_command_gives_the_uninterrupted_results(tmp_path, 
 
 
 def test_a_line_cut_short_at_any_byte_is_not_a_row(tmp_path):
-    rows = [{c: f"{c}{i}" for c in RESULT_COLUMNS} for i in range(3)]
+    rows = [{c: str(100 * i + k) if c in RESULT_COLUMNS.types else f"{c}{i}"
+             for k, c in enumerate(RESULT_COLUMNS)} for i in range(3)]
     path = tmp_path / "results.csv"
     write_rows(path, RESULT_COLUMNS, rows, "w")
     data = path.read_bytes()

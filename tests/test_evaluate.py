@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import pathlib
 import subprocess
 import sys
@@ -11,6 +12,7 @@ import cv2
 import numpy as np
 import pytest
 
+import tbde.evaluation.store as store
 import tbde.evaluation.sweep as sweep_mod
 from tbde.evaluation import Sweep, SweepError, folder_maps, random_maps, run_sweep, write_report
 from tbde.evaluation.report import ratio_rows, table_markdown
@@ -307,3 +309,159 @@ def test_several_checkpoints_are_labelled_methods_of_one_sweep(compose_cfg):
     assert isinstance(make_method("tbde_net:ppo", checkpoint=str(SHIPPED_CHECKPOINT)), PolicyMethod)
     with pytest.raises(ConfigError, match="checkpoints must be items <label>:<checkpoint path>"):
         compose_cfg("eval", "checkpoints=[no_path]")
+
+
+# ------------------------------------------- issue 20: a resumed sweep's inputs are its contents, not names
+def _room(block: tuple[int, int]) -> np.ndarray:
+    img = np.full((80, 80), 255, np.uint8)
+    img[0, :] = img[-1, :] = img[:, 0] = img[:, -1] = 0
+    img[block[0]:block[0] + 20, block[1]:block[1] + 20] = 0
+    return img
+
+
+def _count_runs(monkeypatch) -> list:
+    ran, real = [], sweep_mod.run_task
+    monkeypatch.setattr(sweep_mod, "run_task", lambda sw, t: ran.append(t.map_id) or real(sw, t))
+    return ran
+
+
+def test_a_map_file_overwritten_is_refused_until_its_rows_are_deleted(tmp_path, small_sweep, map_folder,
+                                                                       monkeypatch):
+    maps = map_folder("maps", room=_room((30, 30)), hall=_room((10, 50)))
+    out = tmp_path / "out"
+    run_sweep(small_sweep(methods=("nearest_frontier",), maps=folder_maps(maps), runs=1), out, progress=False)
+    before = (out / "results.csv").read_bytes()
+    # the same pixels saved again (other bytes): the same map, resumed
+    assert cv2.imwrite(str(maps / "room.png"), _room((30, 30)), [cv2.IMWRITE_PNG_COMPRESSION, 9])
+    ran = _count_runs(monkeypatch)
+    run_sweep(small_sweep(methods=("nearest_frontier",), maps=folder_maps(maps), runs=1), out, progress=False)
+    assert ran == []
+    # other pixels under the same name: its rows must not be kept beside new ones
+    assert cv2.imwrite(str(maps / "room.png"), _room((50, 10)))
+    with pytest.raises(SweepError, match=r"map room\.png \(1 rows; sha256 of its grid .* then, .* now\)"
+                                         r".*another out= folder.*delete those rows") as err:
+        run_sweep(small_sweep(methods=("nearest_frontier",), maps=folder_maps(maps), runs=1), out,
+                  progress=False)
+    assert "hall.png" not in str(err.value) and ran == []
+    assert (out / "results.csv").read_bytes() == before
+    recorded = json.loads((out / "sweep.json").read_text())["inputs"]["maps"]
+    assert set(recorded) == {"room.png", "hall.png"}
+    # its rows deleted, the map runs again and its new contents are recorded
+    rows = [r for r in read_rows(out / "results.csv", RESULT_COLUMNS) if r["map_id"] != "room.png"]
+    sweep_mod.write_rows(out / "results.csv", RESULT_COLUMNS, rows, "w")
+    run_sweep(small_sweep(methods=("nearest_frontier",), maps=folder_maps(maps), runs=1), out, progress=False)
+    assert ran == ["room.png"]
+    now = json.loads((out / "sweep.json").read_text())["inputs"]["maps"]
+    assert now["hall.png"] == recorded["hall.png"] and now["room.png"] != recorded["room.png"]
+
+
+def test_generated_maps_are_recorded_by_their_grid(tmp_path, small_sweep, monkeypatch):
+    """A random map is named by its seed; a generator changed (by an update) under the same seed is caught."""
+    sweep = small_sweep(methods=("nearest_frontier",), runs=1)
+    run_sweep(sweep, tmp_path, progress=False)
+    real = sweep_mod._load_map
+    other = random_maps(1, 7, size=100).load("7")
+    monkeypatch.setattr(sweep_mod, "_load_map", lambda *args: other)
+    with pytest.raises(SweepError, match=r"map 1000000 \(1 rows.*map 1000001 \(1 rows"):
+        run_sweep(sweep, tmp_path, progress=False)
+    monkeypatch.setattr(sweep_mod, "_load_map", real)
+    recorded = json.loads((tmp_path / "sweep.json").read_text())["inputs"]["maps"]
+    assert recorded == {i: store.map_digest(sweep.maps.load(i)) for i in ("1000000", "1000001")}
+
+
+def test_a_checkpoint_overwritten_is_refused(tmp_path, small_sweep, monkeypatch):
+    """A named checkpoint, and the shipped one (None), which an update of the package may change."""
+    import shutil
+
+    from tbde.methods.tbde_net import SHIPPED_CHECKPOINT, PolicyMethod
+
+    bc = SHIPPED_CHECKPOINT.with_name("tbde_candidates_bc.pt")
+    named, shipped = tmp_path / "best.pt", tmp_path / "shipped.pt"
+    shutil.copy(SHIPPED_CHECKPOINT, named)
+    shutil.copy(SHIPPED_CHECKPOINT, shipped)
+    monkeypatch.setattr(PolicyMethod, "shipped", shipped)
+    fake = {c: "1" for c in RESULT_COLUMNS} | {"comm_range_m": "5"}
+    monkeypatch.setattr(sweep_mod, "run_task", lambda sw, t: (
+        {**fake, "method": t.method, "team_size": t.team_size, "map_id": t.map_id, "run": t.run}, []))
+    sweep = small_sweep(methods=("tbde_net", "tbde_net:mine"), maps=random_maps(1, 1_000_000, size=100),
+                        runs=1, method_params={"tbde_net:mine": {"checkpoint": str(named)}})
+    out = tmp_path / "out"
+    run_sweep(sweep, out, progress=False)
+    for path, name in ((named, "tbde_net:mine"), (shipped, "tbde_net")):
+        shutil.copy(bc, path)  # a retrained checkpoint written over the old one
+        with pytest.raises(SweepError, match=rf"method {name}'s checkpoint {path} \(1 rows; sha256 "):
+            run_sweep(sweep, out, progress=False)
+        shutil.copy(SHIPPED_CHECKPOINT, path)
+    run_sweep(sweep, out, progress=False)  # the old files back: resumed
+    recorded = json.loads((out / "sweep.json").read_text())["inputs"]["checkpoints"]
+    assert recorded["tbde_net:mine"] == {"file": str(named), "sha256": store.file_sha256(named)}
+    assert recorded["tbde_net"]["file"] == str(shipped)
+
+
+def test_a_corrupt_field_of_results_csv_names_the_file_line_and_column(tmp_path, small_sweep):
+    sweep = small_sweep(methods=("nearest_frontier",), runs=1)
+    run_sweep(sweep, tmp_path, progress=False)
+    path = tmp_path / "results.csv"
+    good = path.read_text()
+    for column, value, expected in (("time_s", "abc", "a number"), ("team_size", "two", "an integer"),
+                                    ("run", "0.5", "an integer")):
+        rows = read_rows(path, RESULT_COLUMNS)
+        rows[1][column] = value
+        sweep_mod.write_rows(path, RESULT_COLUMNS, rows, "w")
+        message = rf"{path}, line 3, column {column}: '{value}' is not {expected}"
+        with pytest.raises(SweepError, match=message):
+            run_sweep(sweep, tmp_path, progress=False)
+        with pytest.raises(SweepError, match=message):  # the report's reader too
+            read_rows(path, RESULT_COLUMNS)
+        path.write_text(good)
+    (tmp_path / "curves.csv").write_text("method,team_size\nnearest_frontier,2\n")  # another program's file
+    with pytest.raises(SweepError, match=rf"{tmp_path / 'curves.csv'}, line 1: the header has no column"):
+        read_rows(tmp_path / "curves.csv", CURVE_COLUMNS)
+
+
+def test_a_corrupt_sweep_json_names_the_file_and_where(tmp_path, small_sweep):
+    sweep = small_sweep(methods=("nearest_frontier",), runs=1)
+    run_sweep(sweep, tmp_path, progress=False)
+    path = tmp_path / "sweep.json"
+    good = path.read_text()
+    cases = [
+        (good[:-20], rf"{path} is corrupt: line \d+, column \d+: "),  # cut short
+        ("", rf"{path} is corrupt: line 1, column 1: Expecting value"),
+        ("[1, 2]", rf"{path} is corrupt: a JSON list where an object"),
+        (good.replace('"maps": {\n      "1000000": "', '"maps": {\n      "1000000": "zz'),
+         rf"{path} is corrupt: inputs.maps\['1000000'\] must be a sha256"),
+        (good.replace('"start_seed_base": 0', '"start_seed_base": "0"'),
+         rf"other settings \({path}: start_seed_base: \"0\" there, 0 here\)"),
+    ]
+    for text, message in cases:
+        path.write_text(text)
+        with pytest.raises(SweepError, match=message):
+            run_sweep(sweep, tmp_path, progress=False)
+    path.write_text(good)
+    run_sweep(sweep, tmp_path, progress=False)
+
+
+def test_a_sweep_json_of_an_earlier_tbde_is_resumed_and_completed(tmp_path, small_sweep, monkeypatch):
+    sweep = small_sweep(methods=("nearest_frontier",), runs=1)
+    run_sweep(sweep, tmp_path, progress=False)
+    path = tmp_path / "sweep.json"
+    record = json.loads(path.read_text())
+    path.write_text(json.dumps({k: v for k, v in record.items() if k != "inputs"}))
+    ran = _count_runs(monkeypatch)
+    with pytest.warns(UserWarning, match="without records of the maps' and checkpoints' contents"):
+        run_sweep(sweep, tmp_path, progress=False)
+    assert ran == [] and json.loads(path.read_text()) == record
+
+
+def test_eval_baselines_default_to_a_swept_method(compose_cfg):
+    """tbde-eval methods=[random_frontier] compared against an unswept nearest_frontier by default."""
+    from tbde.evaluation.report import check_baselines
+
+    cfg = compose_cfg("eval", "methods=[random_frontier,next_best_view]")
+    assert cfg.baselines == ["random_frontier"]
+    assert check_baselines(cfg.baselines, cfg.methods) == ("random_frontier",)
+    assert compose_cfg("eval").baselines == ["nearest_frontier"]
+    assert compose_cfg("eval", "methods=[]", "method=assignment").baselines == ["assignment"]
+    explicit = compose_cfg("eval", "methods=[random_frontier]", "baselines=[nearest_frontier]")
+    with pytest.raises(ValueError, match=r"baselines \['nearest_frontier'\] are not among the swept methods"):
+        check_baselines(explicit.baselines, explicit.methods)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from tbde.evaluation.sweep import SweepError, random_maps, read_rows
-from tbde.physics.protocol import COLUMNS, SimSweep, SimTask, run_sim_sweep, run_sim_task
+from tbde.physics.protocol import COLUMNS, ENGINES, SimSweep, SimTask, run_sim_sweep, run_sim_task
 from tbde.physics.report import ratio_gap, table3_markdown
 from tbde.physics.sim_config import SimConfig
 
@@ -73,3 +73,89 @@ def test_a_sweep_that_cannot_run_fails_before_any_episode(tmp_path):
     with pytest.raises(ValueError, match="unknown method"):
         run_sim_sweep(_sweep(methods=("nearest_frontier", "teleport")), tmp_path, progress=False)
     assert not (tmp_path / "results.csv").exists()
+
+
+# ------------------------------------------------------------------------------------------------ issue 20
+def _fake_task(sweep, task):
+    """The two rows of a task, made up at once (the sweep's bookkeeping, not its episodes, is under test)."""
+    base = {"method": task.method, "team_size": task.team_size, "map_id": task.map_id, "run": task.run,
+            "seed": 7, "outcome": "completed", "time_s": 5.6, "distance_m": 9.0, "coverage": 1.0,
+            "map_agreement": 1.0, "wall_collisions": 0, "robot_collisions": 0, "stuck_events": 0,
+            "decisions": 3, "wall_s": 0.1}
+    return [{**base, "engine": "physics"}, {**base, "engine": "grid"}]
+
+
+def _in_reverse(fn, sweep, tasks, workers, record, launcher="local", ray=None):
+    for task in reversed(tasks):  # as a pool may finish them
+        record(fn(sweep, task))
+
+
+def test_sim_results_are_in_task_order_and_sim_json_is_written_atomically(tmp_path, monkeypatch):
+    import os
+
+    import tbde.physics.protocol as protocol
+
+    monkeypatch.setattr(protocol, "run_sim_task", _fake_task)
+    monkeypatch.setattr(protocol, "run_tasks", _in_reverse)
+    sweep = _sweep(runs=2)
+    rows = run_sim_sweep(sweep, tmp_path / "a", progress=False)
+    expected = [(t.method, str(t.team_size), t.map_id, str(t.run), e) for t in sweep.tasks() for e in ENGINES]
+    key = ("method", "team_size", "map_id", "run", "engine")
+    assert [tuple(r[k] for k in key) for r in read_rows(tmp_path / "a" / "results.csv", COLUMNS)] == expected
+    assert [tuple(r[k] for k in key) for r in rows] == expected
+
+    def killed(*args):
+        raise KeyboardInterrupt  # a kill between writing the new sim.json and its rename
+
+    monkeypatch.setattr(os, "replace", killed)
+    with pytest.raises(KeyboardInterrupt):
+        run_sim_sweep(sweep, tmp_path / "b", progress=False)
+    assert not (tmp_path / "b" / "sim.json").exists()  # no half-written settings
+    assert [p.name for p in (tmp_path / "b").iterdir() if p.name != ".lock"] == []
+
+
+def test_a_changed_map_or_corrupt_file_of_a_sim_sweep_is_refused(tmp_path, monkeypatch):
+    import tbde.evaluation.sweep as sweep_mod
+    import tbde.physics.protocol as protocol
+
+    monkeypatch.setattr(protocol, "run_sim_task", _fake_task)
+    sweep = _sweep()
+    run_sim_sweep(sweep, tmp_path, progress=False)
+    path, ident = tmp_path / "results.csv", tmp_path / "sim.json"
+    good, good_ident = path.read_text(), ident.read_text()
+    other = random_maps(1, 5, 64).load("5")  # the generator of map 11 changed by an update
+    real = sweep_mod._load_map
+    monkeypatch.setattr(sweep_mod, "_load_map", lambda *args: other if args[3] == "11" else real(*args))
+    with pytest.raises(SweepError, match=r"rows whose inputs have changed since they ran: map 11 \(4 rows"):
+        run_sim_sweep(sweep, tmp_path, progress=False)
+    monkeypatch.setattr(sweep_mod, "_load_map", real)
+    path.write_text(good.replace("completed", "finished", 1))
+    with pytest.raises(SweepError, match=rf"{path}, line 2, column outcome: 'finished' is not one of comp"):
+        run_sim_sweep(sweep, tmp_path, progress=False)
+    path.write_text(good)
+    ident.write_text(good_ident[:10])
+    with pytest.raises(SweepError, match=rf"{ident} is corrupt: line \d+, column \d+"):
+        run_sim_sweep(sweep, tmp_path, progress=False)
+    ident.write_text(good_ident)
+    assert len(run_sim_sweep(sweep, tmp_path, progress=False)) == 8
+
+
+def test_sim_defaults_follow_the_users_methods_and_teams():
+    """tbde-sim team_sizes=[2] failed: the video's team defaulted to 3; methods without tbde_net, the same."""
+    from tbde.physics.run_config import SimRunConfig
+    from tbde.world.config import ConfigError
+
+    default = SimRunConfig()
+    assert (default.baseline, default.video_method, default.video_team_size) == \
+        ("nearest_frontier", "tbde_net", 3)
+    assert SimRunConfig(team_sizes=[2]).video_team_size == 2
+    assert SimRunConfig(team_sizes=[4, 2]).video_team_size == 4
+    mine = SimRunConfig(methods=["random_frontier", "next_best_view"])
+    assert (mine.baseline, mine.video_method) == ("random_frontier", "next_best_view")
+    assert SimRunConfig(methods=["next_best_view"]).video_method == "next_best_view"
+    with pytest.raises(ConfigError, match=r"video_team_size must be one of team_sizes \[2\], got 3"):
+        SimRunConfig(team_sizes=[2], video_team_size=3)
+    with pytest.raises(ConfigError, match="video_method must be one of the methods"):
+        SimRunConfig(methods=["nearest_frontier"], video_method="tbde_net")
+    with pytest.raises(ConfigError, match="baseline must be one of the methods"):
+        SimRunConfig(methods=["random_frontier"], baseline="nearest_frontier")

@@ -57,7 +57,9 @@ class EvalConfig:
     start_seed: int = 0  # base of the paired start seeds
     # The method under study (``method=<name> method.<param>=...``): added to the sweep with these settings.
     method: Any = None
-    baselines: list[str] = field(default_factory=lambda: ["nearest_frontier"])
+    # the ratios' references; None (derived from the sweep): nearest_frontier if swept, else the first swept
+    # method (of methods, then the method under study, then checkpoints)
+    baselines: list[str] | None = None
     checkpoint: str | None = None  # shortcut for method tbde_net's checkpoint
     # several learned policies side by side: each "<label>:<checkpoint>" adds method tbde_net:<label>
     # (dme_drl:<label> for a DME-DRL checkpoint)
@@ -82,6 +84,26 @@ class EvalConfig:
                  "items <label>:<checkpoint path>, labels of letters, digits and _", item)
             need(label not in labels, "checkpoints", "items with distinct labels", item)
             labels.append(label)
+        if self.baselines is None:
+            self.baselines = self._default_baselines()
+
+    def _default_baselines(self) -> list[str]:
+        swept = list(self.methods)
+        if self.method is not None:
+            from tbde.methods.config import method_params
+
+            swept.append(method_params(self.method)[0])
+        if not swept and self.checkpoints:  # only checkpoints: the first one's method, as tbde-eval names it
+            from tbde.methods.registry import learned_method
+
+            label, path = next(iter(self.labelled_checkpoints().items()))
+            try:
+                swept.append(f"{learned_method(path)}:{label}")
+            except Exception:  # an unreadable checkpoint is reported when the sweep is built
+                return []
+        if "nearest_frontier" in swept:
+            return ["nearest_frontier"]
+        return swept[:1]
 
     def labelled_checkpoints(self) -> dict[str, str]:
         """{label: path} of ``checkpoints``."""

@@ -6,6 +6,10 @@ this process, a process pool or as Ray tasks (tbde.evaluation.launch); each fini
 appended to results.csv (and its progress curve to curves.csv) at once, so an interrupted sweep,
 even one killed with ``kill -9``, continues where it stopped, nothing done twice
 (tbde.evaluation.store). At the end both files are rewritten in the sweep's task order.
+
+A folder resumes only the sweep it holds: ``sweep.json`` records its settings and the contents of its inputs
+(the sha256 of every map's grid and of every checkpoint file a method loads). Rows whose map or checkpoint has
+changed since they ran are never mixed with new ones: the run is refused, naming what changed.
 """
 
 from __future__ import annotations
@@ -24,7 +28,15 @@ from tqdm import tqdm
 
 from tbde.evaluation.config import RayConfig, check_launcher
 from tbde.evaluation.launch import run_tasks
-from tbde.evaluation.store import SweepError, claim_folder, read_rows, write_rows, write_text
+from tbde.evaluation.store import (
+    Columns,
+    SweepError,
+    claim_folder,
+    input_digests,
+    read_rows,
+    resume_record,
+    write_rows,
+)
 from tbde.methods.episode import run_episode
 from tbde.world.config import WorldConfig
 from tbde.world.floor_plans import office_map
@@ -32,7 +44,7 @@ from tbde.world.map_files import load_map
 from tbde.world.maps import GridMap, MapError, random_map
 from tbde.world.world import ExplorationWorld, PlacementError
 
-RESULT_COLUMNS = [
+RESULT_COLUMNS = Columns([
     "method",
     "team_size",
     "comm_range_m",
@@ -48,8 +60,12 @@ RESULT_COLUMNS = [
     "decisions",
     "overlap",
     "wall_s",
-]
-CURVE_COLUMNS = ["method", "team_size", "comm_range_m", "map_id", "run", "t_s", "explored"]
+], {**dict.fromkeys(("team_size", "run", "seed", "completed", "exhausted", "truncated", "decisions"), int),
+    **dict.fromkeys(("comm_range_m", "time_s", "distance_m", "coverage", "overlap", "wall_s"), float)})
+CURVE_COLUMNS = Columns(
+    ["method", "team_size", "comm_range_m", "map_id", "run", "t_s", "explored"],
+    {"team_size": int, "run": int, "comm_range_m": float, "t_s": float, "explored": float},
+)
 CURVE_STEP_S = 0.5  # progress curves are stored at this resolution
 MAP_SUFFIXES = (".png", ".pgm", ".bmp", ".jpg", ".jpeg", ".tif", ".tiff", ".yaml", ".yml")
 
@@ -64,11 +80,34 @@ class MapSource:
     size: int = 222
 
     def load(self, map_id: str) -> GridMap:
-        return _load_map(self.kind, self.folder, self.size, map_id)
+        # a map file written anew is loaded anew (the cache would serve the old grid to this process)
+        stamp = _stamp(pathlib.Path(self.folder) / map_id) if self.kind == "folder" else ()
+        return _load_map(self.kind, self.folder, self.size, map_id, stamp)
+
+
+def _stamp(path: pathlib.Path) -> tuple:
+    """What changes when a map file is written: its (and for a ROS yaml, its image's) time, size, inode."""
+    files = [path]
+    if path.suffix.lower() in (".yaml", ".yml"):
+        try:
+            import yaml
+
+            image = pathlib.Path(str(yaml.safe_load(path.read_text())["image"]))
+            files.append(image if image.is_absolute() else path.parent / image)
+        except Exception:  # a malformed yaml is reported when it is loaded
+            pass
+    stamps = []
+    for f in files:
+        try:
+            st = f.stat()
+            stamps.append((str(f), st.st_mtime_ns, st.st_size, st.st_ino))
+        except OSError:
+            stamps.append((str(f),))
+    return tuple(stamps)
 
 
 @lru_cache(maxsize=256)
-def _load_map(kind: str, folder: str | None, size: int, map_id: str) -> GridMap:
+def _load_map(kind: str, folder: str | None, size: int, map_id: str, stamp: tuple = ()) -> GridMap:
     if kind == "random":
         return random_map(int(map_id), size=size)
     if kind == "office":
@@ -288,18 +327,10 @@ def run_sweep(sweep: Sweep, out: str | os.PathLike, workers: int = 1, progress: 
 
 def _run_locked(sweep: Sweep, out: pathlib.Path, workers: int, progress: bool, launcher: str,
                 ray: RayConfig) -> list[dict]:
-    ident_path = out / "sweep.json"
-    identity = sweep.identity()
-    if ident_path.exists():
-        old = json.loads(ident_path.read_text())
-        if old != identity:
-            raise SweepError(
-                f"{out} holds a sweep with other settings ({ident_path}); use another out= folder"
-            )
-    else:
-        write_text(ident_path, json.dumps(identity, indent=2) + "\n")
     results_path, curves_path = out / "results.csv", out / "curves.csv"
     done_rows = _first_per_key(read_rows(results_path, RESULT_COLUMNS))
+    resume_record(out / "sweep.json", sweep.identity(),
+                  input_digests(sweep.maps, sweep.methods, sweep.method_params), done_rows, results_path)
     done = {_row_key(r) for r in done_rows}
     # Rewrite both files clean (atomically): drop a cut-short line and curves of episodes without a result.
     write_rows(results_path, RESULT_COLUMNS, done_rows, "w")

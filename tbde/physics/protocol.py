@@ -3,7 +3,9 @@
 For each (team size, map, run) the start cells come from the grid world's start rule with the sweep's seed,
 so every method and both engines start from the same places (a paired comparison). Each task runs one
 physics episode and the grid-world episode of the same method from the same starts; each finished task
-appends its two rows to results.csv at once, so an interrupted sweep continues where it stopped.
+appends its two rows to results.csv at once, so an interrupted sweep continues where it stopped; at the end
+results.csv is rewritten in the sweep's task order. sim.json records the settings and the contents of the
+maps and checkpoints, as tbde-eval's sweep.json does (tbde.evaluation.sweep.resume_record).
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import time
 from dataclasses import asdict, dataclass, field
 
 from tbde.evaluation.config import RayConfig
+from tbde.evaluation.store import Columns, input_digests, resume_record
 from tbde.evaluation.sweep import (
     MapSource,
     SweepError,
@@ -27,11 +30,12 @@ from tbde.evaluation.sweep import (
 from tbde.methods import make_method
 from tbde.methods.episode import run_episode
 from tbde.physics.harness import PhysicsEpisode
-from tbde.physics.sim_config import SimConfig, physics_planner
+from tbde.physics.sim_config import OUTCOMES, SimConfig, physics_planner
 from tbde.world.config import WorldConfig
 from tbde.world.world import ExplorationWorld
 
-COLUMNS = [
+ENGINES = ("physics", "grid")
+COLUMNS = Columns([
     "method",
     "team_size",
     "map_id",
@@ -48,8 +52,10 @@ COLUMNS = [
     "stuck_events",
     "decisions",
     "wall_s",
-]
-ENGINES = ("physics", "grid")
+], {**dict.fromkeys(("team_size", "run", "seed", "wall_collisions", "robot_collisions", "stuck_events",
+                     "decisions"), int),
+    **dict.fromkeys(("time_s", "distance_m", "coverage", "map_agreement", "wall_s"), float),
+    "engine": ENGINES, "outcome": OUTCOMES})
 
 
 @dataclass(frozen=True)
@@ -204,15 +210,11 @@ def run_sim_sweep(sweep: SimSweep, out, workers: int = 1, progress: bool = True,
     sweep.check()
     lock = claim_folder(out, "tbde-sim")
     try:
-        ident = out / "sim.json"
-        identity = sweep.identity()
-        if ident.exists() and json.loads(ident.read_text()) != identity:
-            raise SweepError(
-                f"{out} holds a tbde-sim sweep with other settings ({ident}); use another out= folder"
-            )
-        ident.write_text(json.dumps(identity, indent=2) + "\n")
         path = out / "results.csv"
         rows = read_rows(path, COLUMNS)
+        resume_record(out / "sim.json", sweep.identity(),
+                      input_digests(sweep.maps, sweep.methods, sweep.method_params), rows, path,
+                      "a tbde-sim sweep")
         # A task counts as done only with both rows; a half-written task (killed between rows) runs again.
         engines: dict[tuple, set] = {}
         for r in rows:
@@ -225,7 +227,6 @@ def run_sim_sweep(sweep: SimSweep, out, workers: int = 1, progress: bool = True,
 
         def record(pair: list[dict]) -> None:
             write_rows(path, COLUMNS, pair, "a")
-            rows.extend(pair)
             p = pair[0]
             bar.set_postfix(
                 method=p["method"],
@@ -239,6 +240,16 @@ def run_sim_sweep(sweep: SimSweep, out, workers: int = 1, progress: bool = True,
             run_tasks(run_sim_task, sweep, todo, workers, record, launcher, ray)
         finally:
             bar.close()
+        # Rows were appended as tasks finished; in the sweep's task order (physics, then grid) the file is the
+        # same whatever the launcher, the number of workers or the interruptions.
+        order = {t.key: i for i, t in enumerate(sweep.tasks())}
+
+        def place(r: dict) -> tuple:  # rows of a larger earlier sweep stay, after these, in their order
+            i = order.get(_key(r))
+            return (len(order), 0) if i is None else (i, ENGINES.index(r["engine"]))
+
+        rows = sorted(read_rows(path, COLUMNS), key=place)
+        write_rows(path, COLUMNS, rows, "w")
         return rows
     finally:
         lock.release()

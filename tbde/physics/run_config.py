@@ -20,7 +20,8 @@ class SimRunConfig:
     map_seed: int = 4_000_000  # first map seed, apart from training (0..999 999) and tbde-eval's maps
     runs: int = 1  # start draws per map
     start_seed: int = 0
-    baseline: str = "nearest_frontier"
+    # None: nearest_frontier if among methods, else the first of methods
+    baseline: str | None = None
     checkpoint: str | None = None  # tbde_net's checkpoint (None: the shipped one)
     workers: int = 2
     launcher: str = "local"  # local: workers= processes here; ray: Ray tasks (ray.address=, docs/cluster.md)
@@ -29,8 +30,11 @@ class SimRunConfig:
     progress: bool = True
     figure: bool = True  # fig10.png: the paths of video_method's episode on the first map, per team size
     video: str | None = "episode.gif"  # in out: one episode (.gif, or .mp4 with tbde[video]); None: none
-    video_method: str = "tbde_net"
-    video_team_size: int = 3
+    # None (derived from what the sweep runs): tbde_net if among methods, else the first method that is not
+    # the baseline (the baseline if it is the only one)
+    video_method: str | None = None
+    # None: the middle of the sorted team_sizes (the upper middle of an even count): 3 of [2, 3, 4], 2 of [2]
+    video_team_size: int | None = None
     sim: SimConfig = field(default_factory=SimConfig)
 
     def __post_init__(self):
@@ -45,6 +49,13 @@ class SimRunConfig:
         need(isinstance(self.runs, int) and self.runs >= 1, "runs", "an integer >= 1", self.runs)
         need(isinstance(self.workers, int) and self.workers >= 1, "workers", "an integer >= 1", self.workers)
         need(len(self.methods) > 0, "methods", "a non-empty list of method names", self.methods)
+        # Defaults that name a method or a team are derived from the sweep, never a clash with the user's own
+        # methods or team_sizes; a value the user gives must be among them.
+        if self.baseline is None:
+            self.baseline = "nearest_frontier" if "nearest_frontier" in self.methods else self.methods[0]
+        if self.video_method is None:
+            others = [m for m in self.methods if m != self.baseline]
+            self.video_method = "tbde_net" if "tbde_net" in self.methods else (others or [self.baseline])[0]
         need(
             self.baseline in self.methods,
             "baseline",
@@ -63,6 +74,8 @@ class SimRunConfig:
             f"one of the methods {list(self.methods)}",
             self.video_method,
         )
+        if self.video_team_size is None:
+            self.video_team_size = sorted(self.team_sizes)[len(self.team_sizes) // 2]
         need(
             self.video_team_size in self.team_sizes,
             "video_team_size",
