@@ -12,8 +12,10 @@ defaults:
   - eval_schema
   - env: default
   - protocol: quick
-  - optional method: null
+  - method: null
   - _self_
+  - override hydra/job_logging: none
+  - override hydra/hydra_logging: none
 
 methods: ${protocol.methods}
 team_sizes: ${protocol.team_sizes}
@@ -22,7 +24,12 @@ n_maps: ${protocol.n_maps}
 runs: ${protocol.runs}
 
 hydra:
+  # Hydra writes nothing: no run folder, no .hydra, no log file (tbde/cli/command.py)
   run:
-    dir: runs/eval/${now:%Y-%m-%d_%H-%M-%S}
+    dir: .
+  sweep:
+    dir: .
+    subdir: .
+  output_subdir: null
   job:
     chdir: false

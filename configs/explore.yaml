@@ -12,10 +12,16 @@ defaults:
   - env: default
   - method: nearest_frontier
   - _self_
+  - override hydra/job_logging: none
+  - override hydra/hydra_logging: none
 
 hydra:
+  # Hydra writes nothing: no run folder, no .hydra, no log file (tbde/cli/command.py)
   run:
-    dir: ${out}
+    dir: .
+  sweep:
+    dir: .
+    subdir: .
   output_subdir: null
   job:
     chdir: false

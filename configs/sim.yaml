@@ -9,9 +9,16 @@
 defaults:
   - sim_schema
   - _self_
+  - override hydra/job_logging: none
+  - override hydra/hydra_logging: none
 
 hydra:
+  # Hydra writes nothing: no run folder, no .hydra, no log file (tbde/cli/command.py)
   run:
-    dir: runs/sim/${now:%Y-%m-%d_%H-%M-%S}
+    dir: .
+  sweep:
+    dir: .
+    subdir: .
+  output_subdir: null
   job:
     chdir: false

@@ -14,10 +14,17 @@ defaults:
   - collector: default
   - logger: wandb
   - _self_
-  - optional preset: null
+  - preset: null
+  - override hydra/job_logging: none
+  - override hydra/hydra_logging: none
 
 hydra:
+  # Hydra writes nothing: no run folder, no .hydra, no log file (tbde/cli/command.py)
   run:
-    dir: runs/train/${now:%Y-%m-%d_%H-%M-%S}
+    dir: .
+  sweep:
+    dir: .
+    subdir: .
+  output_subdir: null
   job:
     chdir: false

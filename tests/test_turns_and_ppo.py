@@ -159,3 +159,25 @@ def test_the_ppo_preset_starts_from_the_shipped_cloned_policy(compose_cfg):
     root = pathlib.Path(__file__).resolve().parents[1]
     _, meta = load_policy(root / cfg.init, "cpu")
     assert meta["model"]["action_head"] == "candidates"
+
+
+def test_ppo_advantages_never_bootstrap_from_the_state_after_a_time_out(small_map):
+    """The state after a truncated step has no acting robot (the critic never trains on one): GAE must
+    give the same advantages whatever that state holds (issue 20, item 8)."""
+    torch.manual_seed(0)
+    cfg = WorldConfig(n_robots=2, sensor_range_m=4.0, max_time_s=3.0, reward=RewardWeights(kind="time"))
+    env = TransformedEnv(ExplorationEnv(small_map(1), cfg, seed=0, candidates=8, turns=True), InitTracker())
+    actor, _ = make_candidate_actor_critic(d_model=16, n_heads=2, n_layers=1, grid=4, hidden=16)
+    value = make_candidate_value(d_model=16, n_heads=2, n_layers=1, grid=4, hidden=16)
+    loss = make_ppo_loss(actor, value, PPOConfig())
+    with torch.no_grad():
+        data = env.rollout(200, actor, break_when_any_done=True)
+    assert bool(data[("next", keys.TRUNCATED)][-1]) and not bool(data[("next", keys.TERMINATED)][-1])
+    other = data.clone()
+    final = ("next", keys.GLOBAL_MAP)
+    other[final][-1] = 255 - other[final][-1]  # another state after the time-out
+    moved = data.clone()
+    moved[final][-2] = 255 - moved[final][-2]  # a state that is bootstrapped from (this test is no no-op)
+    adv = [prepare_batch(loss, d, 0.1).get(keys.ADVANTAGE) for d in (data, other, moved)]
+    assert torch.equal(adv[0], adv[1])
+    assert not torch.equal(adv[0], adv[2])

@@ -10,12 +10,19 @@ with the same out= resumes an interrupted sweep.
 from __future__ import annotations
 
 import pathlib
-import sys
 
 import hydra
-from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
+from tbde.cli.command import (
+    capped_workers,
+    check_sweep_memory,
+    check_writable,
+    default_run_folder,
+    interrupted,
+    owned_folder,
+    refuse,
+)
 from tbde.cli.configs import CONFIG_DIR
 from tbde.evaluation import Sweep, SweepError, folder_maps, random_maps, run_sweep, write_report
 from tbde.evaluation.config import EvalConfig
@@ -23,6 +30,8 @@ from tbde.evaluation.report import check_baselines
 from tbde.evaluation.sweep import CURVE_COLUMNS, RESULT_COLUMNS, read_rows
 from tbde.methods.config import method_params
 from tbde.methods.registry import learned_method
+
+COMMAND = "tbde-eval"
 
 
 def build_sweep(cfg: EvalConfig) -> Sweep:
@@ -54,19 +63,24 @@ def build_sweep(cfg: EvalConfig) -> Sweep:
 
 @hydra.main(config_path=CONFIG_DIR, config_name="eval", version_base="1.3")
 def main(cfg: DictConfig) -> None:
+    out = None
     try:
         typed: EvalConfig = OmegaConf.to_object(cfg)
-        out = pathlib.Path(typed.out) if typed.out else pathlib.Path(HydraConfig.get().runtime.output_dir)
+        out = check_writable(pathlib.Path(typed.out)) if typed.out else default_run_folder("eval")
         sweep = build_sweep(typed)
         baselines = check_baselines(typed.baselines, sweep.methods)
-        rows = run_sweep(sweep, out, workers=typed.workers, progress=typed.progress, launcher=typed.launcher,
-                         ray=typed.ray)
-    except (SweepError, ValueError) as err:
-        print(f"tbde-eval: {err}", file=sys.stderr)
-        sys.exit(2)
-    # the report reads the files back: resumed rows (read as text) and new ones (typed) then pair alike
-    rows = read_rows(out / "results.csv", RESULT_COLUMNS)
-    files = write_report(rows, read_rows(out / "curves.csv", CURVE_COLUMNS), out, baselines)
+        workers = capped_workers(typed.workers) if typed.launcher == "local" else typed.workers
+        check_sweep_memory(sweep.maps, sweep.team_sizes, workers if typed.launcher == "local" else 1)
+        with owned_folder(out):
+            run_sweep(sweep, out, workers=workers, progress=typed.progress, launcher=typed.launcher,
+                      ray=typed.ray)
+            # the report reads the files back: resumed rows (read as text) and new ones (typed) pair alike
+            rows = read_rows(out / "results.csv", RESULT_COLUMNS)
+            files = write_report(rows, read_rows(out / "curves.csv", CURVE_COLUMNS), out, baselines)
+    except KeyboardInterrupt:
+        interrupted(COMMAND, out, "run the same command again to resume the sweep")
+    except (SweepError, ValueError, OSError) as err:  # OSError: a full disk, a lost mount
+        refuse(COMMAND, err)
     print(f"{len(rows)} episodes in {out}: " + ", ".join(str(f) for f in [out / "results.csv", *files]))
 
 

@@ -18,6 +18,7 @@ import hydra
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
+from tbde.cli.command import check_writable, interrupted, owned_folder, refuse
 from tbde.cli.configs import CONFIG_DIR
 from tbde.evaluation.config import ExploreConfig
 from tbde.evaluation.render import render_episode, render_frame, save_png
@@ -77,10 +78,14 @@ def explore(cfg: ExploreConfig) -> dict:
 @hydra.main(config_path=CONFIG_DIR, config_name="explore", version_base="1.3")
 def main(cfg: DictConfig) -> None:
     try:
-        summary = explore(OmegaConf.to_object(cfg))
-    except ValueError as err:  # ConfigError, MapError, PlacementError, CheckpointError are ValueErrors
-        print(f"tbde-explore: {err}", file=sys.stderr)
-        sys.exit(2)
+        typed: ExploreConfig = OmegaConf.to_object(cfg)
+        out = check_writable(pathlib.Path(typed.out))
+        with owned_folder(out):
+            summary = explore(typed)
+    except KeyboardInterrupt:
+        interrupted("tbde-explore", None, "")
+    except (ValueError, OSError) as err:  # ConfigError, MapError, PlacementError, CheckpointError
+        refuse("tbde-explore", err)
     print(json.dumps(summary))
     extra = f" and {summary['video']}" if "video" in summary else ""
     print(f"wrote {cfg.out}/final_map.png, metrics.json, progress.csv{extra}", file=sys.stderr)

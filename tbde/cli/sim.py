@@ -9,18 +9,28 @@ Running again with the same out= resumes an interrupted sweep.
 from __future__ import annotations
 
 import pathlib
-import sys
 
 import hydra
-from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
+from tbde.cli.command import (
+    capped_workers,
+    check_sweep_memory,
+    check_writable,
+    default_run_folder,
+    interrupted,
+    owned_folder,
+    refuse,
+)
 from tbde.cli.configs import CONFIG_DIR
+from tbde.evaluation.store import write_text
 from tbde.evaluation.sweep import SweepError, folder_maps, office_maps, random_maps, read_rows
 from tbde.evaluation.video import check_video_path
 from tbde.physics.protocol import COLUMNS, SimSweep, run_sim_sweep
 from tbde.physics.report import episode_video, figure10, table3_markdown
 from tbde.physics.run_config import SimRunConfig
+
+COMMAND = "tbde-sim"
 
 
 def build_sweep(cfg: SimRunConfig) -> SimSweep:
@@ -44,27 +54,31 @@ def build_sweep(cfg: SimRunConfig) -> SimSweep:
 
 @hydra.main(config_path=CONFIG_DIR, config_name="sim", version_base="1.3")
 def main(cfg: DictConfig) -> None:
+    out = None
     try:
         typed: SimRunConfig = OmegaConf.to_object(cfg)
-        out = pathlib.Path(typed.out) if typed.out else pathlib.Path(HydraConfig.get().runtime.output_dir)
+        out = check_writable(pathlib.Path(typed.out)) if typed.out else default_run_folder("sim")
         if typed.video:
             check_video_path(out / typed.video)
         sweep = build_sweep(typed)
-        run_sim_sweep(sweep, out, workers=typed.workers, progress=typed.progress, launcher=typed.launcher,
-                      ray=typed.ray)
-        rows = read_rows(out / "results.csv", COLUMNS)
-        (out / "table3.md").write_text(table3_markdown(rows, typed.baseline) + "\n")
-        files = [out / "results.csv", out / "table3.md"]
-        first = sweep.maps.ids[0]
-        if typed.figure:
-            files.append(figure10(sweep, typed.video_method, first, 0, out / "fig10.png"))
-        if typed.video:
-            files.append(
-                episode_video(sweep, typed.video_method, typed.video_team_size, first, 0, out / typed.video)
-            )
-    except (SweepError, ValueError) as err:
-        print(f"tbde-sim: {err}", file=sys.stderr)
-        sys.exit(2)
+        workers = capped_workers(typed.workers) if typed.launcher == "local" else typed.workers
+        check_sweep_memory(sweep.maps, sweep.team_sizes, workers if typed.launcher == "local" else 1)
+        with owned_folder(out):
+            run_sim_sweep(sweep, out, workers=workers, progress=typed.progress, launcher=typed.launcher,
+                          ray=typed.ray)
+            rows = read_rows(out / "results.csv", COLUMNS)
+            write_text(out / "table3.md", table3_markdown(rows, typed.baseline) + "\n")
+            files = [out / "results.csv", out / "table3.md"]
+            first = sweep.maps.ids[0]
+            if typed.figure:
+                files.append(figure10(sweep, typed.video_method, first, 0, out / "fig10.png"))
+            if typed.video:
+                files.append(episode_video(sweep, typed.video_method, typed.video_team_size, first, 0,
+                                           out / typed.video))
+    except KeyboardInterrupt:
+        interrupted(COMMAND, out, "run the same command again to resume the sweep")
+    except (SweepError, ValueError, OSError) as err:  # OSError: a full disk, a lost mount
+        refuse(COMMAND, err)
     print(f"{len(rows)} rows in {out}: " + ", ".join(str(f) for f in files))
 
 

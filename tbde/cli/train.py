@@ -4,16 +4,23 @@ from __future__ import annotations
 
 import json
 import pathlib
-import sys
 
 import hydra
+from hydra import compose
 from hydra.core.hydra_config import HydraConfig
+from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import DictConfig, OmegaConf
 
+from tbde.cli.command import check_writable, default_run_folder, interrupted, owned_folder, refuse
 from tbde.cli.configs import CONFIG_DIR
+from tbde.modules.checkpoint import load_checkpoint
 from tbde.training.checkpoints import resolve_resume, run_folder
 from tbde.training.config import TrainConfig
+from tbde.training.resume import resumed_settings
 from tbde.training.trainer import TrainingError, train
+from tbde.world.budget import check_world_memory
+
+COMMAND = "tbde-train"
 
 
 def to_train_config(cfg: DictConfig) -> TrainConfig:
@@ -22,24 +29,64 @@ def to_train_config(cfg: DictConfig) -> TrainConfig:
 
 
 def output_folder(cfg: TrainConfig) -> pathlib.Path:
-    """``out=``; else a resumed run's own folder (it goes on there); else Hydra's new run folder."""
+    """``out=``; else a resumed run's own folder (it goes on there); else a new run folder."""
     if cfg.out:
-        return pathlib.Path(cfg.out)
+        return check_writable(pathlib.Path(cfg.out))
     if cfg.resume:
         folder = run_folder(resolve_resume(cfg.resume))
         if folder is not None:
             return folder
-    return pathlib.Path(HydraConfig.get().runtime.output_dir)
+    return default_run_folder("train")
+
+
+def _explicit_keys(cfg: DictConfig, overrides: list[str]) -> set[str]:
+    """The settings the command line gave: its ``key=value`` overrides, and every value that a group it
+    picked (``preset=``, ``model=``...) set differently from the defaults."""
+    from tbde.training.resume import leaves
+
+    parsed = OverridesParser.create().parse_overrides(overrides)
+    keys = {o.key_or_group for o in parsed if "." in o.key_or_group  # a value, not a group pick
+            or (o.key_or_group in cfg and not OmegaConf.is_config(cfg[o.key_or_group]))}
+    defaults = compose(config_name="train", overrides=[o for o in overrides if o.startswith("resume=")])
+    base, asked = leaves(OmegaConf.to_container(defaults, resolve=True)), leaves(OmegaConf.to_container(cfg))
+    keys |= {k for k, v in asked.items() if base.get(k, object()) != v}
+    # a node named on the command line (env.reward=...) stands for all its leaves
+    return {k for k in asked if any(k == e or k.startswith(e + ".") for e in keys)}
+
+
+def resumed_config(cfg: DictConfig) -> tuple[TrainConfig, dict]:
+    """For ``resume=``: the run's own settings with the command line's allowed changes, and those changes."""
+    ckpt = load_checkpoint(resolve_resume(cfg.resume), mmap=True)  # the config only: no replay read
+    saved = ckpt.get("config")
+    if not isinstance(saved, dict):
+        raise ValueError(f"resume={cfg.resume}: the checkpoint holds no run config (an exported policy? "
+                         "use init= to start a new run from its actor)")
+    overrides = list(HydraConfig.get().overrides.task)
+    requested = OmegaConf.to_container(cfg, resolve=True)
+    run, changes = resumed_settings(saved, requested, _explicit_keys(cfg, overrides), list(cfg.allow_changes))
+    algo = run.get("algo", {}).get("name", "maddpg")
+    schema = compose(config_name="train", overrides=[f"algo={algo}"])  # typed for the run's objective
+    schema.algo = OmegaConf.merge(schema.algo, run["algo"])
+    merged = OmegaConf.merge(schema, {k: v for k, v in run.items() if k != "algo"})
+    return to_train_config(merged), changes
 
 
 @hydra.main(config_path=CONFIG_DIR, config_name="train", version_base="1.3")
 def main(cfg: DictConfig) -> None:
+    out = None
     try:
-        typed = to_train_config(cfg)
-        summary = train(typed, output_folder(typed))
-    except (ValueError, TrainingError) as err:
-        print(f"tbde-train: {err}", file=sys.stderr)
-        sys.exit(2)
+        typed, changes = resumed_config(cfg) if cfg.resume else (to_train_config(cfg), {})
+        out = output_folder(typed)
+        team = max([typed.env.n_robots, *typed.trainer.warm_start.team_sizes])
+        check_world_memory((typed.map_size, typed.map_size), team, copies=typed.collector.workers + 1,
+                           what="each training world",
+                           settings="fewer collector.workers, a smaller map_size or fewer robots")
+        with owned_folder(out):
+            summary = train(typed, out, changes=changes)
+    except KeyboardInterrupt:
+        interrupted(COMMAND, out, f"go on with: tbde-train resume={out}")
+    except (ValueError, TrainingError, OSError) as err:  # OSError: a full disk, a lost mount
+        refuse(COMMAND, err)
     print(json.dumps(summary, default=str))
 
 

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from tbde.evaluation.video import check_video_path
-from tbde.world.config import ConfigError, WorldConfig, need, one_of
+from tbde.world.config import ConfigError, WorldConfig, need, one_of, seed_field
 
 #: where the episodes of tbde-eval and tbde-sim run: this machine (``workers=`` processes) or Ray tasks
 LAUNCHERS = ("local", "ray")
@@ -67,12 +67,14 @@ class EvalConfig:
     workers: int = 2  # processes of launcher=local (1: episodes in this process)
     launcher: str = "local"  # local: this machine; ray: Ray tasks, one CPU each (docs/cluster.md)
     ray: RayConfig = field(default_factory=RayConfig)
-    out: str | None = None  # None: Hydra's run folder; an existing folder resumes its sweep
+    out: str | None = None  # None: a new runs/<command>/<date>; an existing folder resumes its sweep
     progress: bool = True
     env: WorldConfig = field(default_factory=WorldConfig)
 
     def __post_init__(self):
         check_launcher(self.launcher, self.ray)
+        seed_field("map_seed", self.map_seed)
+        seed_field("start_seed", self.start_seed)
         need(self.n_maps >= 1, "n_maps", ">= 1", self.n_maps)
         need(self.runs >= 1, "runs", ">= 1", self.runs)
         need(self.map_size >= 16, "map_size", ">= 16", self.map_size)
@@ -127,6 +129,8 @@ class ExploreConfig:
     env: WorldConfig = field(default_factory=WorldConfig)
 
     def __post_init__(self):
+        seed_field("map_seed", self.map_seed)
+        seed_field("seed", self.seed)
         need(self.map_size >= 16, "map_size", ">= 16", self.map_size)
         need(self.resolution is None or self.resolution > 0, "resolution", "> 0 or null", self.resolution)
         if self.video is not None:

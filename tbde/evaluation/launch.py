@@ -13,8 +13,10 @@ import dataclasses
 import hashlib
 import os
 import pathlib
+import signal
 import sys
 import tempfile
+import threading
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
 import numpy as np
@@ -36,7 +38,6 @@ def _pool_worker(parent: int) -> None:
     if sys.platform.startswith("linux"):
         # Die with the parent: after a kill -9 of tbde-eval the pool's workers would idle on forever.
         import ctypes
-        import signal
 
         try:
             ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
@@ -61,15 +62,28 @@ def run_tasks(fn, sweep, tasks: list, workers: int, record, launcher: str = "loc
         for task in tasks:
             record(fn(sweep, task))
         return
-    with ProcessPoolExecutor(max_workers=workers, initializer=_pool_worker, initargs=(os.getpid(),)) as pool:
+    pool = ProcessPoolExecutor(max_workers=workers, initializer=_pool_worker, initargs=(os.getpid(),))
+    # The workers are spawned by the submits; they ignore SIGINT from birth (an ignored signal stays
+    # ignored across exec), so Ctrl-C stops this process alone, which drops the pool: no worker tracebacks.
+    handler = signal.signal(signal.SIGINT, signal.SIG_IGN) if _main_thread() else None
+    try:
         futures = [pool.submit(fn, sweep, t) for t in tasks]
-        try:
-            for future in as_completed(futures):
-                record(future.result())
-        except BaseException:
-            for future in futures:
-                future.cancel()
-            raise
+    finally:
+        if handler is not None:
+            signal.signal(signal.SIGINT, handler)
+    try:
+        for future in as_completed(futures):
+            record(future.result())
+    except BaseException:
+        # the running episodes are lost either way (rows are written here): do not wait for them; the
+        # workers die with this process (PR_SET_PDEATHSIG)
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown()
+
+
+def _main_thread() -> bool:
+    return threading.current_thread() is threading.main_thread()
 
 
 def _run_ray(fn, sweep, tasks: list, record, cfg: RayConfig) -> None:

@@ -59,7 +59,8 @@ def sync_folder(folder: pathlib.Path) -> None:
         os.close(fd)
 
 
-def load_checkpoint(path: str | os.PathLike, map_location="cpu") -> dict:
+def load_checkpoint(path: str | os.PathLike, map_location="cpu", mmap: bool = False) -> dict:
+    """The checkpoint at ``path`` (``mmap``: its tensors mapped, read only when touched)."""
     path = pathlib.Path(path)
     if path.is_dir():
         raise CheckpointError(f"checkpoint {str(path)!r} is a folder, not a checkpoint file "
@@ -70,7 +71,7 @@ def load_checkpoint(path: str | os.PathLike, map_location="cpu") -> dict:
         raise CheckpointError(f"{str(path)!r} is not a TBDE checkpoint (not a whole torch.save zip archive: "
                               "cut short, or another kind of file)")
     try:
-        ckpt = torch.load(path, map_location=map_location, weights_only=True)
+        ckpt = torch.load(path, map_location=map_location, weights_only=True, mmap=mmap)
     except pickle.UnpicklingError as err:  # an object other than tensors and plain data: never built
         foreign = torch.serialization.get_unsafe_globals_in_checkpoint(path)
         if not foreign:
@@ -137,7 +138,7 @@ def load_policy(path: str | os.PathLike, device: str = "cpu"):
     """(actor, meta) from a checkpoint; cached per path and modification time."""
     p = pathlib.Path(path)
     if not p.is_file():
-        raise CheckpointError(f"checkpoint {str(p)!r} does not exist")
+        load_checkpoint(p)  # raises, naming what it is instead
     return _cached_policy(str(p.resolve()), p.stat().st_mtime, str(device))
 
 

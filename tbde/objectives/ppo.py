@@ -40,11 +40,15 @@ def make_ppo_loss(actor, critic, cfg: PPOConfig) -> ClipPPOLoss:
 def prepare_batch(loss: ClipPPOLoss, batch: TensorDictBase, reward_scale: float) -> TensorDictBase:
     """A collector batch (T,) ready for the loss: done flags per robot, scaled rewards, GAE.
 
-    The env's done flags are the team's (root); GAE reads them per robot, like the reward."""
+    The env's done flags are the team's (root); GAE reads them per robot, like the reward. A time-out
+    (truncated) ends the task as termination does: the value critic sees the clock, and after the cap no
+    reward follows; the state after it has no acting robot, which the critic never trains on, so GAE must
+    not bootstrap from it (as MADDPG's target does not)."""
     nxt = batch.get("next")
     shape = nxt.get(keys.REWARD).shape
-    for agent_key, team_key in ((keys.AGENT_DONE, keys.DONE), (keys.AGENT_TERMINATED, keys.TERMINATED)):
-        nxt.set(agent_key, nxt.get(team_key).unsqueeze(-2).expand(shape))
+    ended = nxt.get(keys.TERMINATED) | nxt.get(keys.TRUNCATED)
+    for agent_key, team in ((keys.AGENT_DONE, nxt.get(keys.DONE)), (keys.AGENT_TERMINATED, ended)):
+        nxt.set(agent_key, team.unsqueeze(-2).expand(shape))
     nxt.set(keys.REWARD, nxt.get(keys.REWARD) * reward_scale)
     with torch.no_grad():
         loss.value_estimator(batch, params=loss.critic_network_params,

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 from tbde.evaluation.config import RayConfig, check_launcher
 from tbde.physics.sim_config import SimConfig
-from tbde.world.config import need
+from tbde.world.config import need, seed_field
 
 
 @dataclass
@@ -26,7 +26,7 @@ class SimRunConfig:
     workers: int = 2
     launcher: str = "local"  # local: workers= processes here; ray: Ray tasks (ray.address=, docs/cluster.md)
     ray: RayConfig = field(default_factory=RayConfig)
-    out: str | None = None  # None: Hydra's run folder; an existing folder resumes its sweep
+    out: str | None = None  # None: a new runs/<command>/<date>; an existing folder resumes its sweep
     progress: bool = True
     figure: bool = True  # fig10.png: the paths of video_method's episode on the first map, per team size
     video: str | None = "episode.gif"  # in out: one episode (.gif, or .mp4 with tbde[video]); None: none
@@ -39,6 +39,8 @@ class SimRunConfig:
 
     def __post_init__(self):
         check_launcher(self.launcher, self.ray)
+        seed_field("map_seed", self.map_seed)
+        seed_field("start_seed", self.start_seed)
         need(
             isinstance(self.maps, str) and bool(self.maps),
             "maps",

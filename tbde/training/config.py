@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from tbde.methods.registry import CLASSICAL_METHODS
 from tbde.modules.config import ModelConfig
 from tbde.objectives.config import AlgoConfig, MADDPGConfig
-from tbde.world.config import WorldConfig, need, one_of
+from tbde.world.config import WorldConfig, need, one_of, seed_field
 
 LOGGER_BACKENDS = ("wandb", "csv")
 WANDB_MODES = ("offline", "online", "disabled")
@@ -140,6 +140,7 @@ class TrainMapsConfig:
 
     def __post_init__(self):
         need(self.count >= 1, "train_maps.count", ">= 1", self.count)
+        seed_field("train_maps.seed", self.seed)
 
 
 @dataclass
@@ -154,6 +155,8 @@ class PeriodicEvalConfig:
     def __post_init__(self):
         need(self.every_episodes >= 0, "eval.every_episodes", ">= 0 (0: never)", self.every_episodes)
         need(self.n_maps >= 1, "eval.n_maps", ">= 1", self.n_maps)
+        seed_field("eval.map_seed", self.map_seed)
+        seed_field("eval.start_seed", self.start_seed)
 
 
 @dataclass
@@ -179,7 +182,9 @@ class TrainConfig:
     map_size: int = 222
     resume: str | None = None  # a checkpoint, or a run folder (its checkpoints/last.pt), to continue
     init: str | None = None  # a checkpoint whose actor starts this new run (e.g. the shipped one)
-    out: str | None = None  # None: Hydra's run folder
+    out: str | None = None  # None: a new run folder runs/train/<date> (a resumed run: its own folder)
+    # settings resume= may change (keys or sections, e.g. [algo.lr_actor, env]); recorded in resumes.yaml
+    allow_changes: list[str] = field(default_factory=list)
     progress: bool = True
     env: WorldConfig = field(default_factory=WorldConfig)
     model: ModelConfig = field(default_factory=ModelConfig)
@@ -194,6 +199,9 @@ class TrainConfig:
 
     def __post_init__(self):
         need(self.map_size >= 16, "map_size", ">= 16", self.map_size)
+        seed_field("seed", self.seed)
+        need(not self.allow_changes or self.resume is not None, "allow_changes", "empty without resume=",
+             self.allow_changes)
         need(self.device == "auto" or self.device == "cpu" or self.device.startswith("cuda"), "device",
              "auto, cpu, cuda or cuda:<index>", self.device)
         # a teacher's goal is rarely its sector's nearest target: cloning would drop most labels

@@ -17,6 +17,10 @@ EVAL_COLUMNS = [
 ]
 
 
+#: the wandb folders a run of this process pointed at its run folder (a later run points them at its own)
+_SET_BY_US: dict[str, str] = {}
+
+
 def read_csv(path: pathlib.Path) -> list[dict]:
     with open(path, newline="") as f:
         return list(csv.DictReader(f))
@@ -62,6 +66,12 @@ class RunLog:
             self.rows[kind] = len(read_csv(path))
         self.wandb = None
         if logger.backend == "wandb":
+            # wandb's cache, settings and staging folders default to ~/.cache and ~/.config: keep them in
+            # the run folder too (where the user has not chosen them)
+            for var, sub in (("WANDB_CACHE_DIR", "cache"), ("WANDB_CONFIG_DIR", "config"),
+                             ("WANDB_DATA_DIR", "data"), ("WANDB_ARTIFACT_DIR", "artifacts")):
+                if os.environ.get(var) in (None, _SET_BY_US.get(var)):
+                    os.environ[var] = _SET_BY_US[var] = str(out / "wandb" / sub)
             import wandb
 
             self.wandb = wandb.init(

@@ -32,6 +32,7 @@ import torch
 from omegaconf import OmegaConf
 
 from tbde.envs.keys import DONE, EPISODE_REWARD, METRICS, TERMINATED, next_key
+from tbde.evaluation.store import claim_folder
 from tbde.modules.checkpoint import check_compatible, load_checkpoint, save_checkpoint
 from tbde.modules.factory import action_mask_key, build_actor_critic, decides_in_turn, env_candidates
 from tbde.training import checkpoints
@@ -40,6 +41,7 @@ from tbde.training.config import TrainConfig
 from tbde.training.held_out import HeldOutEvaluation
 from tbde.training.learners import TrainingError, make_learner
 from tbde.training.learning_curve import plot_learning_curve
+from tbde.training.resume import record_resume
 from tbde.training.run_log import RunLog, read_csv
 from tbde.training.warm_start import DAggerWarmStart
 from tbde.world.maps import random_map
@@ -50,16 +52,22 @@ LOSS_COLUMNS = ("loss_actor", "loss_value", "q_mean")
 def resolve_device(name: str) -> torch.device:
     if name == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    dev = torch.device(name)
+    try:
+        dev = torch.device(name)
+    except RuntimeError:
+        raise ValueError(f"device must be auto, cpu, cuda or cuda:<index>, got {name!r}") from None
     if dev.type == "cuda" and not torch.cuda.is_available():
         raise ValueError(f"device {name!r} was asked for but CUDA is not available (use device=cpu or auto)")
+    if dev.type == "cuda" and dev.index is not None and dev.index >= torch.cuda.device_count():
+        raise ValueError(f"device {name!r}: this machine has {torch.cuda.device_count()} CUDA device(s) "
+                         f"(cuda:0 .. cuda:{torch.cuda.device_count() - 1})")
     return dev
 
 
 class Trainer:
     """Everything a run holds; ``run()`` trains until ``trainer.episodes`` or ``trainer.max_minutes``."""
 
-    def __init__(self, cfg: TrainConfig, out: pathlib.Path):
+    def __init__(self, cfg: TrainConfig, out: pathlib.Path, changes: dict | None = None):
         self.cfg, self.out = cfg, out
         self.device = resolve_device(cfg.device)
         self.n = cfg.env.n_robots
@@ -110,6 +118,8 @@ class Trainer:
         elif cfg.init:
             checkpoints.init_actor(self, cfg.init)
         self.log = RunLog(out, cfg.logger, cfg, resume)
+        if ckpt is not None:  # what the run went on with, and from where: config.yaml is now that
+            record_resume(out, self.counters["episodes"], self.resume_path, changes or {})
         OmegaConf.save(OmegaConf.structured(cfg), out / "config.yaml")
 
     def model_dict(self) -> dict:
@@ -345,10 +355,13 @@ def _show(bar, trainer: Trainer) -> None:
     bar.set_postfix(post)
 
 
-def train(cfg: TrainConfig, out: pathlib.Path) -> dict:
+def train(cfg: TrainConfig, out: pathlib.Path, changes: dict | None = None) -> dict:
+    """Train into the folder ``out``, which this process holds (``out/.lock``) until it returns: a second
+    run on the same folder is refused. ``changes``: the settings a resume changed (`training.resume`)."""
     out.mkdir(parents=True, exist_ok=True)
-    trainer = Trainer(cfg, out)
-    try:
-        return trainer.run()
-    finally:
-        trainer.log.close()
+    with claim_folder(out, "tbde-train"):
+        trainer = Trainer(cfg, out, changes or {})
+        try:
+            return trainer.run()
+        finally:
+            trainer.log.close()

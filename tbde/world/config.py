@@ -27,6 +27,12 @@ def one_of(field: str, value, choices) -> None:
     need(value in choices, field, f"one of {list(choices)}", value)
 
 
+def seed_field(field: str, value) -> None:
+    """A seed is an integer in 0 .. 2**63 - 1 (numpy and torch take no negative seed)."""
+    ok = isinstance(value, int) and not isinstance(value, bool) and 0 <= value < 2**63
+    need(ok, field, "an integer in 0 .. 2**63 - 1", value)
+
+
 REWARD_KINDS = ("paper", "time")
 
 

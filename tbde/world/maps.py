@@ -17,6 +17,8 @@ from typing import Any
 import cv2
 import numpy as np
 
+from tbde.world.budget import check_world_memory
+
 __all__ = ["GridMap", "MapError", "default_n_obstacles", "random_map"]
 
 # Fractional bits for OpenCV drawing: coordinates are rounded to 1/16 cell and handed to OpenCV as
@@ -198,6 +200,7 @@ def random_map(
     if not _is_int(size) or size < 16:
         raise MapError(f"size must be an int >= 16 (cells per side), got {size!r}")
     size = int(size)
+    check_world_memory((size, size), 1, what=f"random_map(size={size})", settings="a smaller size")
     res = _check_resolution(resolution, "resolution")
     if n_obstacles is None:
         n = default_n_obstacles(size)

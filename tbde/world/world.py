@@ -24,14 +24,11 @@ import numpy as np
 
 from tbde.world import dynamics as dyn
 from tbde.world import starts as placement
+from tbde.world.budget import check_world_memory
 from tbde.world.cells import FREE, OBSTACLE, UNKNOWN
 from tbde.world.config import WorldConfig, check_sensing
 from tbde.world.coverage import CoverageSpaces
-from tbde.world.frontiers import (
-    FrontierTargets,
-    frontier_cells_near,
-    goal_is_live,
-)
+from tbde.world.frontiers import FrontierTargets, frontier_cells_near, goal_is_live
 from tbde.world.incremental import WorldIndex
 from tbde.world.lidar import flat_rays
 from tbde.world.maps import GridMap
@@ -65,6 +62,7 @@ class ExplorationWorld(WorldQueries):
         res = grid.resolution
         self.n = config.n_robots
         self.h, self.w = grid.shape
+        check_world_memory(grid.shape, self.n)
         self._truth = np.ascontiguousarray(grid.occupied, dtype=np.uint8)
         self._rays = flat_rays(config.sensor_range_m / res, self.w)
         radius = config.robot_radius_m / res
