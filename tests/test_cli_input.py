@@ -72,6 +72,10 @@ def test_a_command_writes_nothing_outside_out(tmp_path, monkeypatch, capsys):
 @pytest.mark.parametrize("module, args, message", [
     ("evaluate", ["start_seed=-5"], "start_seed must be"),
     ("evaluate", ["methods=[tbde_net]", "checkpoint={tmp}"], "is a folder"),
+    ("evaluate", ["methods=[nearest_frontier]", "checkpoint=tbde/checkpoints/tbde_candidates_bc.pt"],
+     "checkpoint must be given with tbde_net among the methods"),  # it used to be ignored
+    ("sim", ["methods=[nearest_frontier]", "checkpoint=tbde/checkpoints/tbde_candidates_bc.pt"],
+     "checkpoint must be given with tbde_net among the methods"),
     ("explore", ["map_size=40000"], "needs about"),
     ("train", ["preset=smoke", "device=cuda:x"], "device must be"),
 ])

@@ -30,6 +30,7 @@ from tbde.evaluation.report import check_baselines
 from tbde.evaluation.sweep import CURVE_COLUMNS, RESULT_COLUMNS, read_rows
 from tbde.methods.config import method_params
 from tbde.methods.registry import learned_method
+from tbde.world.config import need
 
 COMMAND = "tbde-eval"
 
@@ -44,6 +45,9 @@ def build_sweep(cfg: EvalConfig) -> Sweep:
         if name not in methods:
             methods.append(name)
     if cfg.checkpoint:
+        need("tbde_net" in methods, "checkpoint", f"given with tbde_net among the methods {methods} (it is "
+             "tbde_net's checkpoint; checkpoints=[<label>:<path>] adds a learned policy by itself)",
+             cfg.checkpoint)
         params.setdefault("tbde_net", {})["checkpoint"] = cfg.checkpoint
     for label, path in cfg.labelled_checkpoints().items():  # tbde_net:<label> (or dme_drl:), one each
         name = f"{learned_method(path)}:{label}"

@@ -29,6 +29,7 @@ from tbde.evaluation.video import check_video_path
 from tbde.physics.protocol import COLUMNS, SimSweep, run_sim_sweep
 from tbde.physics.report import episode_video, figure10, table3_markdown
 from tbde.physics.run_config import SimRunConfig
+from tbde.world.config import need
 
 COMMAND = "tbde-sim"
 
@@ -40,6 +41,9 @@ def build_sweep(cfg: SimRunConfig) -> SimSweep:
         maps = random_maps(cfg.n_maps, cfg.map_seed)
     else:
         maps = folder_maps(cfg.maps)
+    need(not cfg.checkpoint or "tbde_net" in cfg.methods, "checkpoint",
+         f"given with tbde_net among the methods {list(cfg.methods)} (it is tbde_net's checkpoint)",
+         cfg.checkpoint)
     params = {"tbde_net": {"checkpoint": cfg.checkpoint}} if cfg.checkpoint else {}
     return SimSweep(
         methods=tuple(cfg.methods),
