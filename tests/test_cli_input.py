@@ -194,6 +194,9 @@ def test_a_resumed_run_keeps_its_settings_and_records_an_allowed_change(tmp_path
                    "env.sensor_range_m=2") == 2
     err = capsys.readouterr().err
     assert "algo.lr_actor: the run has 0.001" in err and "env.sensor_range_m: the run has 1.5" in err
+    # a group picked again is a change too, even when it is the default one (algo=maddpg of a PPO run)
+    assert run_cli(monkeypatch, "train", f"resume={out}", "trainer.episodes=4", "algo=ppo") == 2
+    assert "algo.name: the run has 'maddpg', the command asks for 'ppo'" in capsys.readouterr().err
     assert run_cli(monkeypatch, "train", f"resume={out}", "trainer.episodes=4", "algo.lr_actor=1e-4",
                    "allow_changes=[algo.lr_actor]") == 0
     history = yaml.safe_load((out / "resumes.yaml").read_text())

@@ -45,8 +45,9 @@ def _explicit_keys(cfg: DictConfig, overrides: list[str]) -> set[str]:
     from tbde.training.resume import leaves
 
     parsed = OverridesParser.create().parse_overrides(overrides)
-    keys = {o.key_or_group for o in parsed if "." in o.key_or_group  # a value, not a group pick
-            or (o.key_or_group in cfg and not OmegaConf.is_config(cfg[o.key_or_group]))}
+    # a value (algo.lr_actor=, seed=), or a pick of a group that is a section (algo=, model=): all of it
+    keys = {o.key_or_group for o in parsed if "." in o.key_or_group or o.key_or_group in cfg}
+    # a preset: what it sets differently from the defaults
     defaults = compose(config_name="train", overrides=[o for o in overrides if o.startswith("resume=")])
     base, asked = leaves(OmegaConf.to_container(defaults, resolve=True)), leaves(OmegaConf.to_container(cfg))
     keys |= {k for k, v in asked.items() if base.get(k, object()) != v}
