@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import pathlib
 import time
 
 import numpy as np
@@ -28,7 +27,7 @@ from omegaconf import OmegaConf
 from tensordict.nn import InteractionType, set_interaction_type
 from torchrl.envs import Compose, InitTracker, TransformedEnv
 
-import tbde.cli.configs  # noqa: F401  (registers the config schemas)
+from tbde.cli.configs import CONFIG_DIR  # also registers the config schemas
 from tbde.envs.torchrl_env import ExplorationEnv
 from tbde.methods import NearestFrontier
 from tbde.methods.episode import run_episode
@@ -38,7 +37,7 @@ from tbde.objectives import MADDPGLoss
 from tbde.training.replay import make_replay_buffer, mark_segments
 from tbde.world import ExplorationWorld, random_map
 
-CONFIGS = str(pathlib.Path(__file__).resolve().parents[1] / "configs")
+CONFIGS = CONFIG_DIR
 
 
 def timed(fn, repeats: int, sync) -> float:
@@ -54,7 +53,7 @@ def timed(fn, repeats: int, sync) -> float:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument(
-        "--preset", default=None, help="a configs/preset preset (default: the paper's sizes)"
+        "--preset", default=None, help="a tbde/configs/preset preset (default: the paper's sizes)"
     )
     p.add_argument("--device", default="cpu")
     p.add_argument("--threads", type=int, default=2, help="CPU threads for the update")

@@ -75,7 +75,7 @@ def small_world():
 # --------------------------------------------------------------------------------------- configs
 @pytest.fixture(scope="session")
 def compose_cfg():
-    """``compose_cfg(name, *overrides)``: configs/<name>.yaml composed with Hydra overrides, as the
+    """``compose_cfg(name, *overrides)``: tbde/configs/<name>.yaml composed with Hydra overrides, as the
     typed object (``compose_cfg("train", "preset=cpu_small")``)."""
     # Imported here: tbde.cli pulls in torch, which the world-only test modules do without.
     from hydra import compose, initialize_config_dir

@@ -1,6 +1,6 @@
 """What every command shares: the one folder it writes, its worker count, and one line for a refusal.
 
-Hydra writes nothing of its own (each ``configs/<command>.yaml``: no run folder, no ``.hydra``, no log
+Hydra writes nothing of its own (each ``tbde/configs/<command>.yaml``: no run folder, no ``.hydra``, no log
 file), so every file a command writes lies under its ``out=`` or, without one, under a new run folder
 ``runs/<command>/<date>``. A command refused before it wrote anything leaves no folder behind.
 """

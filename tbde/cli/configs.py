@@ -1,7 +1,8 @@
 """Every schema registered in Hydra's ConfigStore: the roots of the four commands and the groups.
 
-``configs/*.yaml`` hold only the defaults lists, presets and named protocols; every other default
-is a dataclass field (``tbde-train --cfg job`` prints the composed config).
+``tbde/configs/*.yaml`` hold only the defaults lists, presets and named protocols; every other default
+is a dataclass field (``tbde-train --cfg job`` prints the composed config). They are package data, so a
+wheel installed anywhere runs the four commands from any folder.
 """
 
 from __future__ import annotations
@@ -18,7 +19,8 @@ from tbde.physics.run_config import SimRunConfig
 from tbde.training.config import CollectorConfig, LoggerConfig, TrainConfig, TrainerConfig
 from tbde.world.config import WorldConfig
 
-CONFIG_DIR = str(pathlib.Path(__file__).resolve().parents[2] / "configs")
+#: an absolute path (hydra.main takes it as is), inside the installed package: editable or wheel alike
+CONFIG_DIR = str(pathlib.Path(__file__).resolve().parents[1] / "configs")
 
 
 def register() -> None:

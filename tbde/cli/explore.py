@@ -1,4 +1,4 @@
-"""`tbde-explore`: one exploration episode with any method (Hydra entry point, ``configs/explore.yaml``).
+"""`tbde-explore`: one exploration episode with any method (Hydra entry point, ``tbde/configs/explore.yaml``).
 
 Prints the episode's metrics as JSON and writes, under ``out``, the final map with every
 robot's path (final_map.png), the metrics (metrics.json) and the progress curve (progress.csv);

@@ -1,4 +1,4 @@
-"""The schema of ``tbde-eval`` (``configs/eval.yaml``): what to sweep, on which maps, against what."""
+"""The schema of ``tbde-eval`` (``tbde/configs/eval.yaml``): what to sweep, on which maps, against what."""
 
 from __future__ import annotations
 
@@ -114,7 +114,7 @@ class EvalConfig:
 
 @dataclass
 class ExploreConfig:
-    """The schema of ``tbde-explore`` (``configs/explore.yaml``): one episode, its picture and metrics."""
+    """The schema of ``tbde-explore`` (``tbde/configs/explore.yaml``): one episode, its picture, metrics."""
 
     method: Any = None  # the method group (default nearest_frontier): ``method=<name> method.<param>=...``
     map: str | None = None  # a map file (PNG/PGM image or ROS map_server YAML); None: a random map

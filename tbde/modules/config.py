@@ -1,6 +1,6 @@
 """The model's schema (``model=`` in Hydra): TBDE-Net's sizes and the switches beyond the paper.
 
-The defaults are the paper's (section 4.2, Figures 3 and 4); ``configs/model/cnn.yaml`` and the
+The defaults are the paper's (section 4.2, Figures 3 and 4); ``tbde/configs/model/cnn.yaml`` and the
 presets override them. Hydra checks every key and type against these dataclasses; the ranges are
 checked when ``OmegaConf.to_object`` builds them (``__post_init__``).
 """

@@ -1,4 +1,4 @@
-"""The schema of ``tbde-sim`` (``configs/sim.yaml``): methods, teams, maps and the physics settings."""
+"""The schema of ``tbde-sim`` (``tbde/configs/sim.yaml``): methods, teams, maps and the physics settings."""
 
 from __future__ import annotations
 

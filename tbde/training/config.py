@@ -1,4 +1,4 @@
-"""The schema of ``tbde-train`` (``configs/train.yaml``): the trainer's settings and the run's parts.
+"""The schema of ``tbde-train`` (``tbde/configs/train.yaml``): the trainer's settings and the run's parts.
 
 `TrainConfig` is the root: the world (``env``), the model, the algorithm and the trainer, each
 its own dataclass, so Hydra refuses a wrong key or type naming the field, and every default
