@@ -20,7 +20,7 @@ import pathlib
 import torch
 from tensordict.nn import InteractionType, set_interaction_type
 
-from tbde.envs.keys import ACTING, ACTION, IS_INIT, RECURRENT_C, RECURRENT_H, next_key
+from tbde.envs.keys import ACTING, ACTION, IS_INIT, LOGITS, RECURRENT_C, RECURRENT_H, next_key
 from tbde.envs.observation import observation_tensordict, observe
 from tbde.methods.base import Method
 from tbde.modules.checkpoint import load_policy
@@ -133,6 +133,9 @@ class PolicyMethod(Method):
         net = self.inference_policy
         with torch.no_grad(), set_interaction_type(kind), inference_context(net, self.inference, acting):
             out = net(td)
+        if not torch.isfinite(out.get(LOGITS)[acting]).all():  # the masked argmax of NaNs is cell 0, any mask
+            raise ValueError(f"method {self.name}: the policy's scores for robots {acting} are not finite "
+                             "(NaN or inf in its inputs?)")
         if self._state is not None:
             self._state = (out.get(next_key(RECURRENT_H)), out.get(next_key(RECURRENT_C)))
         self._first = False

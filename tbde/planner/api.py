@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from tbde.methods.registry import METHODS, make_method
-from tbde.planner.occupancy import FREE_THRESHOLD, OCCUPIED_THRESHOLD, OccupancyGrid
+from tbde.planner.occupancy import FREE_THRESHOLD, OCCUPIED_THRESHOLD, OccupancyGrid, is_integer, is_real
 from tbde.planner.snapshot import DecisionSnapshot
 from tbde.world.cells import FREE, UNKNOWN
 from tbde.world.config import WorldConfig, need
@@ -28,24 +28,38 @@ from tbde.world.planning import (
     nearest_traversable,
     traversable_mask,
 )
+from tbde.world.types import GoalError
 
 #: How far (in robot radii) the planner looks for a free place to start a path when the robot's own cell is
 #: blocked in its map (a robot hugging a wall stands inside the wall's inflation).
 ESCAPE_RADII = 3.0
 
 
+def _real_array(value, field: str) -> np.ndarray:
+    """``value`` as a float64 array; bools, strs and ragged lists fail naming ``field``."""
+    try:
+        raw = np.asarray(value)
+    except (TypeError, ValueError):  # ragged
+        raw = None
+    need(raw is not None and raw.dtype.kind in "iuf", field, "an array of numbers (not bools or strs)",
+         f"a ragged {type(value).__name__}" if raw is None else f"dtype {raw.dtype}")
+    return raw.astype(np.float64)
+
+
 @dataclass(frozen=True)
 class TeamMessages:
     """What each robot last heard from each teammate, in metres: ``position`` (n, n, 2) and ``goal`` (n, n, 2)
     (NaN where never heard / no goal), ``age_s`` (n, n) seconds since (inf: never; 0: in contact now).
-    Row i is robot i's knowledge; its own entry is itself, heard now."""
+    Row i is robot i's knowledge; its own entry is itself, heard now. `ExplorationPlanner.plan` checks them
+    against the map: a position heard (finite age) and every goal that is not (NaN, NaN) inside it."""
 
     position: np.ndarray
     goal: np.ndarray
     age_s: np.ndarray
 
     def __post_init__(self):
-        pos, goal, age = (np.asarray(a, dtype=np.float64) for a in (self.position, self.goal, self.age_s))
+        pos, goal, age = (_real_array(getattr(self, name), f"messages.{name}")
+                          for name in ("position", "goal", "age_s"))
         n = age.shape[0] if age.ndim == 2 else -1
         need(age.ndim == 2 and age.shape == (n, n), "messages.age_s", "an (n, n) array", age.shape)
         need(pos.shape == (n, n, 2), "messages.position", f"shape ({n}, {n}, 2)", pos.shape)
@@ -95,9 +109,11 @@ class ExplorationPlanner:
         self.reset()
 
     def reset(self) -> None:
-        """A new episode (on any map): forget the goals given and the frontier cells found dead."""
+        """A new episode (on any map): forget the goals given, the frontier cells found dead, the episode's
+        frame (shape, resolution, origin) and its clock."""
         self.method.reset(self.n)
-        self._shape = None  # the next plan() takes its maps' frame as the episode's
+        self._frame = None  # the next plan() takes its maps' frame as the episode's
+        self._time_s = 0.0  # the clock of the episode's last plan(): time_s never goes back
         self._goal = np.full(self.n, -1, dtype=np.int64)  # flat cells
         self._decided_s = np.zeros(self.n)
         self._dead = None
@@ -107,24 +123,20 @@ class ExplorationPlanner:
              asking: Sequence[int] | None = None, time_s: float = 0.0
              ) -> dict[int, tuple[float, float] | None]:
         """Goals (x, y) in metres for the robots in ``asking`` (default: all); None for a robot that has no
-        reachable frontier left in its map. ``grids``: each robot's map, all in one frame; ``poses`` (n, 2) or
-        (n, 3) metres (yaw unused); ``messages``: None means everyone in contact, with no goals heard."""
-        grids, poses, asking = self._check_inputs(grids, poses, asking)
+        reachable frontier left in its map. ``grids``: each robot's map, all in one frame, the episode's (the
+        first call's; `reset` starts an episode in another); ``poses`` (n, 2) or (n, 3) metres (yaw unused),
+        inside the map; ``messages``: None means everyone in contact, with no goals heard; ``time_s``: the
+        episode's clock, >= 0 and never going back. Bad input raises `ConfigError` naming the field, before
+        anything changes; a method giving a goal off the robot's frontier targets raises `GoalError`."""
+        grids, poses, asking, time_s = self._check_inputs(grids, poses, asking, time_s)
         frame = grids[0]
         if messages is None:
             messages = TeamMessages.in_contact(poses)
-        need(messages.age_s.shape == (self.n, self.n), "messages", f"arrays for {self.n} robots",
-             messages.age_s.shape)
+        self._check_messages(frame, messages)
         h, w = frame.shape
-        if self._shape is None:
-            self._shape = (h, w)
-            self._planner = Planner((h, w))
-            self._dead = np.zeros((self.n, h, w), dtype=np.uint8)
-            self._res = frame.resolution
-            radius = self.config.robot_radius_m / frame.resolution
-            self._kernel, self._footprint = disk_kernel(radius), disk_offsets(radius)
-            self.method.check_task(self.n, (h, w))
-        need((h, w) == self._shape, "grids", f"the shape of this episode's first maps {self._shape}", (h, w))
+        if self._frame is None:
+            self._start_episode(frame)
+        self._time_s = time_s
         cells = np.array([frame.cell_of(p) for p in poses], dtype=np.int64)
         maps = np.stack([self._known(g, cells[i]) for i, g in enumerate(grids)])
         heard_cell, heard_goal = self._heard_cells(frame, messages)
@@ -139,6 +151,7 @@ class ExplorationPlanner:
                                     np.maximum(time_s - self._decided_s, 0.0), self.config, frame.resolution,
                                     time_s)
         chosen = self.method.goals(snapshot) if targets else {}
+        self._check_chosen(chosen, targets, w)
         out: dict[int, tuple[float, float] | None] = {}
         for robot in asking:
             if robot in chosen:
@@ -150,26 +163,102 @@ class ExplorationPlanner:
                 out[robot] = None
         return out
 
-    def _check_inputs(self, grids, poses, asking):
+    def _start_episode(self, frame: OccupancyGrid) -> None:
+        """The first plan() of an episode: its frame, and what depends on it (the inflation in its cells)."""
+        h, w = frame.shape
+        radius = self.config.robot_radius_m / frame.resolution
+        need(radius <= max(h, w), "grids[0].resolution",
+             f"at least robot_radius_m / max(height, width) = {self.config.robot_radius_m / max(h, w)} m "
+             f"(the robot must span at most the map's {max(h, w)} cells)", frame.resolution)
+        try:
+            self.method.check_task(self.n, (h, w))
+        except ValueError as err:
+            need(False, "grids", f"maps that method {self.method_name} can run ({err})", frame.shape)
+        self._frame = frame
+        self._planner = Planner((h, w))
+        self._dead = np.zeros((self.n, h, w), dtype=np.uint8)
+        self._res = frame.resolution
+        self._kernel, self._footprint = disk_kernel(radius), disk_offsets(radius)
+
+    def _check_inputs(self, grids, poses, asking, time_s):
+        need(isinstance(grids, Sequence) and not isinstance(grids, str | bytes), "grids",
+             f"a sequence of one OccupancyGrid per robot ({self.n})", type(grids).__name__)
         grids = list(grids)
         need(len(grids) == self.n, "grids", f"one OccupancyGrid per robot ({self.n})", len(grids))
         for i, g in enumerate(grids):
             need(isinstance(g, OccupancyGrid), f"grids[{i}]", "an OccupancyGrid", type(g).__name__)
-            need(g.same_frame(grids[0]), f"grids[{i}]", "in the frame of grids[0] (shape, resolution, "
-                 "origin)",
-                 (g.shape, g.resolution, g.origin))
-        poses = np.asarray(poses, dtype=np.float64)
+            need(g.same_frame(grids[0]), f"grids[{i}]", f"in the frame of grids[0] ({grids[0].frame()})",
+                 g.frame())
+        frame = grids[0]
+        need(self._frame is None or frame.same_frame(self._frame), "grids",
+             f"in this episode's frame ({self._frame.frame() if self._frame else None}; call reset() to "
+             "start an episode in another)", frame.frame())
+        poses = _real_array(poses, "poses")
         need(poses.ndim == 2 and poses.shape[0] == self.n and poses.shape[1] in (2, 3), "poses",
              f"an ({self.n}, 2) or ({self.n}, 3) array of x, y[, yaw] in metres", poses.shape)
         need(bool(np.isfinite(poses).all()), "poses", "finite numbers", poses)
-        h, w = grids[0].shape
         for i, p in enumerate(poses):
-            r, c = grids[0].cell_of(p)
-            need(0 <= r < h and 0 <= c < w, f"poses[{i}]", "inside the map", tuple(p[:2]))
-        asking = list(range(self.n)) if asking is None else [int(a) for a in asking]
-        need(all(0 <= a < self.n for a in asking) and len(set(asking)) == len(asking), "asking",
-             f"distinct robot indices in 0..{self.n - 1}", asking)
-        return grids, poses, sorted(asking)
+            need(bool(frame.contains(p[:2])), f"poses[{i}]", f"inside the map ({frame.extent()})",
+                 tuple(float(v) for v in p[:2]))
+        need(is_real(time_s) and math.isfinite(time_s) and time_s >= 0, "time_s",
+             "a finite number of seconds >= 0 (not a bool or str)", time_s)
+        need(time_s >= self._time_s, "time_s", f">= {self._time_s}, the time of this episode's last plan() "
+             "(the clock does not go back; call reset() to start a new episode)", time_s)
+        return grids, poses, self._check_asking(asking), float(time_s)
+
+    def _check_asking(self, asking) -> list[int]:
+        if asking is None:
+            return list(range(self.n))
+        listed = isinstance(asking, Sequence | set | frozenset) and not isinstance(asking, str | bytes)
+        need(listed or (isinstance(asking, np.ndarray) and asking.ndim == 1), "asking",
+             "None (all) or a sequence of robot indices, e.g. [0, 2]", asking)
+        asking = list(asking)
+        for k, a in enumerate(asking):
+            need(is_integer(a) and 0 <= a < self.n, f"asking[{k}]",
+                 f"a robot index: an integer in 0..{self.n - 1} (not a bool, float or str)", a)
+        asking = sorted(int(a) for a in asking)
+        need(len(set(asking)) == len(asking), "asking", f"distinct robot indices in 0..{self.n - 1}", asking)
+        return asking
+
+    def _check_messages(self, frame: OccupancyGrid, messages) -> None:
+        """Messages in the map's frame: a position for every teammate heard (finite age) and only (NaN, NaN)
+        for one never heard; a goal inside the map or (NaN, NaN) for none."""
+        need(isinstance(messages, TeamMessages), "messages", "a TeamMessages (None: everyone in contact)",
+             type(messages).__name__)
+        need(messages.age_s.shape == (self.n, self.n), "messages", f"arrays for {self.n} robots",
+             messages.age_s.shape)
+        never = ~np.isfinite(messages.age_s)
+        for name, xy, blank, allowed in (
+                ("position", messages.position, never,
+                 "NaN only where never heard (age_s inf)"),
+                ("goal", messages.goal, np.ones_like(never), "(NaN, NaN) for no goal")):
+            bad = ~(frame.contains(xy) | (np.isnan(xy).all(axis=-1) & blank))
+            if bad.any():
+                i, j = (int(v) for v in np.argwhere(bad)[0])
+                need(False, f"messages.{name}[{i}][{j}]",
+                     f"(x, y) inside the map ({frame.extent()}); {allowed}",
+                     tuple(float(v) for v in xy[i, j]))
+
+    def _check_chosen(self, chosen, targets: dict, w: int) -> None:
+        """The bug guard: a goal for every robot with targets, and each one of that robot's targets."""
+        name = self.method_name
+        if not isinstance(chosen, dict):
+            raise GoalError(f"method {name} returned a {type(chosen).__name__}, not a dict of goals (a bug "
+                            "in the method)")
+        extra = sorted(str(r) for r in chosen if r not in targets)
+        if extra:
+            raise GoalError(f"method {name} gave goals to robots {extra}, which have no frontier targets or "
+                            f"did not ask (asking with targets: {sorted(targets)}; a bug in the method)")
+        for robot, found in targets.items():
+            if robot not in chosen:
+                raise GoalError(f"method {name} gave no goal for robot {robot}, which asked and has "
+                                f"{len(found)} frontier targets (a bug in the method)")
+            cell = chosen[robot]
+            if not (is_integer(cell) and bool((found.cells == int(cell)).any())):
+                where = f" (cell {divmod(int(cell), w)})" if is_integer(cell) else ""
+                raise GoalError(f"method {name} gave robot {robot} the goal {cell!r}{where}, which is not "
+                                "one of its frontier targets; the planner gives only those (a bug in the "
+                                "method)")
 
     # --------------------------------------------------------------- internals
     def _known(self, grid: OccupancyGrid, cell) -> np.ndarray:
