@@ -34,10 +34,9 @@ def _leaves(name: str) -> list[str]:
 
     with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
         cfg = OmegaConf.to_container(compose(name), resolve=True)
-    # paths (their own tests), and tbde-eval's `method` group pick (a misspelt option: test_cli_input)
+    # paths: their own tests
     skip = ("ray.address", "resume", "init", "allow_changes", "out", "checkpoint", "video", "maps", "map")
-    return sorted(k for k in leaves(cfg) if not any(k == s or k.startswith(s + ".") for s in skip)
-                  and not (name == "eval" and k == "method"))
+    return sorted(k for k in leaves(cfg) if not any(k == s or k.startswith(s + ".") for s in skip))
 
 
 def _named(err: BaseException, keys: list[str]) -> bool:
@@ -48,10 +47,14 @@ def _named(err: BaseException, keys: list[str]) -> bool:
 
 
 def _compose(compose_cfg, name, overrides):
+    """As a command does: its group picks checked (tbde.cli.entry), then Hydra's composition."""
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
 
+    from tbde.cli.configs import check_group_picks
+
     try:
+        check_group_picks(overrides)
         return compose_cfg(name, *overrides), None
     except (OmegaConfBaseException, HydraException, *REFUSALS) as err:
         return None, err

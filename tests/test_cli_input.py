@@ -42,6 +42,17 @@ def test_a_misspelt_option_is_an_error_listing_the_valid_names(compose_cfg, name
         compose_cfg(name, override)
 
 
+@pytest.mark.parametrize("override", ["method=[1,-1]", "method=[]", "method=-1", "preset=smok"])
+def test_a_group_pick_that_is_no_name_is_refused_before_hydra(override):
+    from tbde.cli.configs import check_group_picks
+    from tbde.world.config import ConfigError
+
+    group = override.split("=")[0]
+    with pytest.raises(ConfigError, match=rf"^{group} must be one of \[.*'(nearest_frontier|smoke)'"):
+        check_group_picks([override])  # Hydra itself crashed on the first two with a TypeError
+    check_group_picks([f"{group}=null", "method=assignment", "preset=smoke", "env.comm_range_m=3"])
+
+
 @pytest.mark.parametrize("name, override, field", [
     ("train", "seed=-1", "seed"), ("train", "eval.start_seed=-2", "eval.start_seed"),
     ("train", "train_maps.seed=-3", "train_maps.seed"), ("eval", "start_seed=-5", "start_seed"),

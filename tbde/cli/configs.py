@@ -17,7 +17,7 @@ from tbde.modules.config import ModelConfig
 from tbde.objectives.config import AlgoConfig, MADDPGConfig, PPOConfig
 from tbde.physics.run_config import SimRunConfig
 from tbde.training.config import CollectorConfig, LoggerConfig, TrainConfig, TrainerConfig
-from tbde.world.config import WorldConfig
+from tbde.world.config import ConfigError, WorldConfig
 
 #: an absolute path (hydra.main takes it as is), inside the installed package: editable or wheel alike
 CONFIG_DIR = str(pathlib.Path(__file__).resolve().parents[1] / "configs")
@@ -41,6 +41,30 @@ def register() -> None:
     cs.store(group="protocol", name="quick", node=ProtocolConfig)
     for name in METHODS:
         cs.store(group="method", name=name, node=method_schema(name))
+
+
+def group_options() -> dict[str, list[str]]:
+    """Every config group and its options: the ConfigStore's and the yaml files'."""
+    options: dict[str, set[str]] = {}
+    for group, entries in ConfigStore.instance().repo.items():
+        if isinstance(entries, dict):
+            options.setdefault(group, set()).update(n.removesuffix(".yaml") for n in entries)
+    for folder in pathlib.Path(CONFIG_DIR).iterdir():
+        if folder.is_dir():
+            options.setdefault(folder.name, set()).update(f.stem for f in folder.glob("*.yaml"))
+    return {g: sorted(names) for g, names in options.items()}
+
+
+def check_group_picks(overrides: list[str]) -> None:
+    """``group=name`` overrides must name an option: Hydra crashes with a TypeError on ``method=[1,-1]``
+    or a list, instead of saying which names there are."""
+    groups = group_options()
+    for item in overrides:
+        key, sep, value = item.partition("=")
+        if not sep or key not in groups or value == "null":
+            continue
+        if value not in groups[key]:
+            raise ConfigError(f"{key} must be one of {groups[key]}, got {value!r}")
 
 
 register()

@@ -9,6 +9,13 @@ import sys
 
 def _run(module: str, command: str) -> None:
     try:
+        from tbde.cli.configs import check_group_picks
+
+        try:
+            check_group_picks(sys.argv[1:])
+        except ValueError as err:
+            print(f"{command}: {err}", file=sys.stderr)
+            sys.exit(2)
         importlib.import_module(f"tbde.cli.{module}").main()
     except KeyboardInterrupt:
         print(f"\n{command}: interrupted", file=sys.stderr)
