@@ -16,7 +16,7 @@ from tbde.cli.configs import CONFIG_DIR
 from tbde.modules.checkpoint import load_checkpoint
 from tbde.training.checkpoints import resolve_resume, run_folder
 from tbde.training.config import TrainConfig
-from tbde.training.resume import resumed_settings
+from tbde.training.resume import leaves, resumed_settings
 from tbde.training.trainer import TrainingError, train
 from tbde.world.budget import check_world_memory
 
@@ -42,8 +42,6 @@ def output_folder(cfg: TrainConfig) -> pathlib.Path:
 def _explicit_keys(cfg: DictConfig, overrides: list[str]) -> set[str]:
     """The settings the command line gave: its ``key=value`` overrides, and every value that a group it
     picked (``preset=``, ``model=``...) set differently from the defaults."""
-    from tbde.training.resume import leaves
-
     parsed = OverridesParser.create().parse_overrides(overrides)
     # a value (algo.lr_actor=, seed=), or a pick of a group that is a section (algo=, model=): all of it
     keys = {o.key_or_group for o in parsed if "." in o.key_or_group or o.key_or_group in cfg}
