@@ -42,7 +42,8 @@ def test_a_misspelt_option_is_an_error_listing_the_valid_names(compose_cfg, name
         compose_cfg(name, override)
 
 
-@pytest.mark.parametrize("override", ["method=[1,-1]", "method=[]", "method=-1", "preset=smok"])
+@pytest.mark.parametrize("override", ["method=[1,-1]", "method=[]", "method=-1", "method=null",
+                                      "preset=smok"])
 def test_a_group_pick_that_is_no_name_is_refused_before_hydra(override):
     from tbde.cli.configs import check_group_picks
     from tbde.world.config import ConfigError
@@ -50,7 +51,7 @@ def test_a_group_pick_that_is_no_name_is_refused_before_hydra(override):
     group = override.split("=")[0]
     with pytest.raises(ConfigError, match=rf"^{group} must be one of \[.*'(nearest_frontier|smoke)'"):
         check_group_picks([override])  # Hydra itself crashed on the first two with a TypeError
-    check_group_picks([f"{group}=null", "method=assignment", "preset=smoke", "env.comm_range_m=3"])
+    check_group_picks(["method=assignment", "preset=smoke", "env.comm_range_m=3"])
 
 
 @pytest.mark.parametrize("name, override, field", [
@@ -124,6 +125,11 @@ def test_a_world_too_large_for_memory_is_refused_with_the_figure(monkeypatch):
 
     with pytest.raises(ConfigError, match=r"random_map\(size=40000\).*needs about [\d.]+ GiB.*available"):
         random_map(0, size=40000)  # refused before a byte of it is allocated
+    from tbde.world import ExplorationWorld
+    from tbde.world.config import WorldConfig
+
+    with pytest.raises(ConfigError, match=r"over 10000000000000 ticks.*shorter env\.max_time_s"):
+        ExplorationWorld(random_map(0, size=40), WorldConfig(max_time_s=1e12))  # its per-tick records
     monkeypatch.setattr(budget, "available_bytes", lambda: 2**20)
     with pytest.raises(ConfigError, match=r"needs about \d+ MiB of memory \(4 at once, one per worker\)"):
         budget.check_world_memory((200, 200), 3, copies=4)

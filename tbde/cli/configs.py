@@ -57,11 +57,11 @@ def group_options() -> dict[str, list[str]]:
 
 def check_group_picks(overrides: list[str]) -> None:
     """``group=name`` overrides must name an option: Hydra crashes with a TypeError on ``method=[1,-1]``
-    or a list, instead of saying which names there are."""
+    or a list and refuses ``method=null`` without saying which names there are."""
     groups = group_options()
     for item in overrides:
         key, sep, value = item.partition("=")
-        if not sep or key not in groups or value == "null":
+        if not sep or key not in groups:
             continue
         if value not in groups[key]:
             raise ConfigError(f"{key} must be one of {groups[key]}, got {value!r}")

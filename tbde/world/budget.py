@@ -16,10 +16,12 @@ BYTES_PER_CELL = 256
 BYTES_PER_CELL_PER_ROBOT = 64
 
 
-def world_bytes(shape: tuple[int, int], n_robots: int) -> int:
-    """The estimated peak memory of one world of ``shape`` cells and ``n_robots`` robots."""
+def world_bytes(shape: tuple[int, int], n_robots: int, ticks: int = 0) -> int:
+    """The estimated peak memory of one world of ``shape`` cells and ``n_robots`` robots, with its
+    per-tick records (progress and every robot's trail, 8 B each) for up to ``ticks`` ticks."""
     cells = int(shape[0]) * int(shape[1])
-    return cells * (BYTES_PER_CELL + BYTES_PER_CELL_PER_ROBOT * int(n_robots))
+    per_cell = BYTES_PER_CELL + BYTES_PER_CELL_PER_ROBOT * int(n_robots)
+    return cells * per_cell + 8 * (int(n_robots) + 1) * int(ticks)
 
 
 def available_bytes() -> int | None:
@@ -38,9 +40,12 @@ def available_bytes() -> int | None:
 
 
 def check_world_memory(shape: tuple[int, int], n_robots: int, copies: int = 1, what: str = "the map",
-                       settings: str = "a smaller map or fewer robots") -> None:
+                       settings: str = "a smaller map or fewer robots", ticks: int = 0) -> None:
     """Raise ConfigError if ``copies`` worlds of this size (one per worker) cannot fit in memory."""
-    need_b = world_bytes(shape, n_robots) * max(1, int(copies))
+    need_b = world_bytes(shape, n_robots, ticks) * max(1, int(copies))
+    if ticks:
+        settings += ", or a shorter env.max_time_s"
+        what += f" over {ticks} ticks"
     have = available_bytes()
     if have is None or need_b <= have:
         return

@@ -62,7 +62,6 @@ class ExplorationWorld(WorldQueries):
         res = grid.resolution
         self.n = config.n_robots
         self.h, self.w = grid.shape
-        check_world_memory(grid.shape, self.n)
         self._truth = np.ascontiguousarray(grid.occupied, dtype=np.uint8)
         self._rays = flat_rays(config.sensor_range_m / res, self.w)
         radius = config.robot_radius_m / res
@@ -73,6 +72,7 @@ class ExplorationWorld(WorldQueries):
         check_sensing(config, res)
         self.max_time_s = config.time_cap_s(self.h * self.w * res * res)
         self._max_ticks = max(1, int(math.floor(self.max_time_s / config.dt_s + 1e-9)))
+        check_world_memory(grid.shape, self.n, ticks=self._max_ticks)
         self._planner = Planner(grid.shape)
         self._index = WorldIndex(grid.shape, self.n, config.frontier_pipeline, radius, self._planner)
         self._seed = seed
