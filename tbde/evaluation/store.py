@@ -28,6 +28,8 @@ from collections.abc import Iterable
 
 import numpy as np
 
+from tbde.modules.checkpoint import sync_folder
+
 
 class SweepError(ValueError):
     """A sweep that cannot run as configured; raised before any episode."""
@@ -306,7 +308,7 @@ def write_text(path: pathlib.Path, text: str) -> None:
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
-    _sync_dir(path.parent)
+    sync_folder(path.parent)
 
 
 def _sync(f) -> None:
@@ -315,17 +317,6 @@ def _sync(f) -> None:
     os.fsync(f.fileno())
 
 
-def _sync_dir(folder: pathlib.Path) -> None:
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:  # some file systems cannot sync a directory
-        pass
-    finally:
-        os.close(fd)
 
 
 class FolderLock:
