@@ -1,5 +1,5 @@
 # Quick start: `make run` (set up + main job), `make test` (set up + lint + tests).
-# Quick loop while editing: `make test-fast` (lint + the tests not marked slow, under 30 s on 2 cores).
+# Quick loop while editing: `make test-fast` (lint + the tests not marked slow, ~2 min on 2 cores).
 PY ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
@@ -20,7 +20,7 @@ $(DEV_STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install -q -e ".[dev]"
 	touch $@ $(STAMP)
 
-# The main job: train the frontier-candidate TBDE-Net on the small world (~5 min on 2 cores) into runs/train/<date>.
+# The main job: train the frontier-candidate TBDE-Net on the small world (~25 min on 2 busy cores) into runs/train/<date>.
 run: $(STAMP)
 	$(BIN)/tbde-train preset=cpu_small_candidates
 
