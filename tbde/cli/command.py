@@ -74,6 +74,20 @@ def capped_workers(workers: int, field: str = "workers") -> int:
     return workers
 
 
+def sweep_folder(out: str | None, command: str) -> pathlib.Path:
+    """A sweep's folder: ``out=`` (checked now, made when used), else a new ``runs/<command>/<date>``."""
+    return check_writable(pathlib.Path(out)) if out else default_run_folder(command)
+
+
+def sweep_workers(cfg, maps, team_sizes) -> int:
+    """The local processes of a sweep's ``workers=`` (capped at the CPUs; Ray tasks are the cluster's),
+    refused if its largest world, once per process, cannot fit in memory."""
+    local = cfg.launcher == "local"
+    workers = capped_workers(cfg.workers) if local else cfg.workers
+    check_sweep_memory(maps, team_sizes, workers if local else 1)
+    return workers
+
+
 def check_sweep_memory(maps, team_sizes, workers: int) -> None:
     """Refuse a sweep whose largest world, once per worker, cannot fit in this machine's memory."""
     if maps.kind == "random":

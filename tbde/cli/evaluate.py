@@ -9,20 +9,10 @@ with the same out= resumes an interrupted sweep.
 
 from __future__ import annotations
 
-import pathlib
-
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from tbde.cli.command import (
-    capped_workers,
-    check_sweep_memory,
-    check_writable,
-    default_run_folder,
-    interrupted,
-    owned_folder,
-    refuse,
-)
+from tbde.cli.command import interrupted, owned_folder, refuse, sweep_folder, sweep_workers
 from tbde.cli.configs import CONFIG_DIR
 from tbde.evaluation import Sweep, SweepError, folder_maps, random_maps, run_sweep, write_report
 from tbde.evaluation.config import EvalConfig
@@ -70,11 +60,10 @@ def main(cfg: DictConfig) -> None:
     out = None
     try:
         typed: EvalConfig = OmegaConf.to_object(cfg)
-        out = check_writable(pathlib.Path(typed.out)) if typed.out else default_run_folder("eval")
+        out = sweep_folder(typed.out, "eval")
         sweep = build_sweep(typed)
         baselines = check_baselines(typed.baselines, sweep.methods)
-        workers = capped_workers(typed.workers) if typed.launcher == "local" else typed.workers
-        check_sweep_memory(sweep.maps, sweep.team_sizes, workers if typed.launcher == "local" else 1)
+        workers = sweep_workers(typed, sweep.maps, sweep.team_sizes)
         with owned_folder(out):
             run_sweep(sweep, out, workers=workers, progress=typed.progress, launcher=typed.launcher,
                       ray=typed.ray)

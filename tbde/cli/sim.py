@@ -8,20 +8,10 @@ Running again with the same out= resumes an interrupted sweep.
 
 from __future__ import annotations
 
-import pathlib
-
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from tbde.cli.command import (
-    capped_workers,
-    check_sweep_memory,
-    check_writable,
-    default_run_folder,
-    interrupted,
-    owned_folder,
-    refuse,
-)
+from tbde.cli.command import interrupted, owned_folder, refuse, sweep_folder, sweep_workers
 from tbde.cli.configs import CONFIG_DIR
 from tbde.evaluation.store import write_text
 from tbde.evaluation.sweep import SweepError, folder_maps, office_maps, random_maps, read_rows
@@ -61,12 +51,11 @@ def main(cfg: DictConfig) -> None:
     out = None
     try:
         typed: SimRunConfig = OmegaConf.to_object(cfg)
-        out = check_writable(pathlib.Path(typed.out)) if typed.out else default_run_folder("sim")
+        out = sweep_folder(typed.out, "sim")
         if typed.video:
             check_video_path(out / typed.video)
         sweep = build_sweep(typed)
-        workers = capped_workers(typed.workers) if typed.launcher == "local" else typed.workers
-        check_sweep_memory(sweep.maps, sweep.team_sizes, workers if typed.launcher == "local" else 1)
+        workers = sweep_workers(typed, sweep.maps, sweep.team_sizes)
         with owned_folder(out):
             run_sim_sweep(sweep, out, workers=workers, progress=typed.progress, launcher=typed.launcher,
                           ray=typed.ray)
