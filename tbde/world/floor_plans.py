@@ -71,12 +71,6 @@ def corridor_plan(rng: np.random.Generator) -> np.ndarray:
     return _walls(occ)
 
 
-
-
 def office_map(seed: int) -> GridMap:
     """The office floor plan of ``seed`` as a map (0.1 m cells)."""
     return GridMap(office_plan(np.random.default_rng(seed)), 0.1, name=f"office-{seed}")
-
-
-def corridor_map(seed: int) -> GridMap:
-    return GridMap(corridor_plan(np.random.default_rng(seed)), 0.1, name=f"corridors-{seed}")
