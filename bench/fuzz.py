@@ -150,7 +150,8 @@ def _method(spec: dict):
 def run_case(case: dict, rerun: bool = False, log=None, ignore=()) -> dict:
     """Run one case (twice with `rerun`: a fresh world, the method instance that ran the first); never raises.
     Violations of the kinds in `ignore` are counted in "ignored" and the episode goes on."""
-    from tbde.world.config import ConfigError, WorldConfig
+    from tbde.config import ConfigError
+    from tbde.world.config import WorldConfig
     from tbde.world.maps import MapError
     from tbde.world.types import PlacementError
 

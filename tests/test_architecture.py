@@ -9,9 +9,10 @@ import pathlib
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1] / "tbde"
-#: world -> envs -> modules -> objectives -> methods -> training / evaluation / planner -> physics -> cli
-LAYERS = {"world": 0, "envs": 1, "modules": 2, "objectives": 3, "methods": 4, "training": 5, "evaluation": 5,
-          "planner": 5, "physics": 6, "cli": 7}
+#: config (tbde/config.py, shared validation) -> world -> envs -> modules -> objectives -> methods
+#: -> training / evaluation / planner -> physics -> cli
+LAYERS = {"config": -1, "world": 0, "envs": 1, "modules": 2, "objectives": 3, "methods": 4, "training": 5,
+          "evaluation": 5, "planner": 5, "physics": 6, "cli": 7}
 
 
 def _modules():
@@ -35,6 +36,22 @@ def test_no_module_imports_a_layer_above_it(path):
         parts = name.split(".")
         if parts[0] == "tbde" and len(parts) > 1 and parts[1] in LAYERS:
             assert LAYERS[parts[1]] <= LAYERS[layer], f"{path.relative_to(ROOT)} ({layer}) imports {name}"
+
+
+def test_shared_validation_is_the_bottom_layer():
+    """tbde/config.py (ConfigError, need, ...) imports nothing of tbde, so every layer can import it."""
+    names = _imports(ROOT / "config.py")
+    assert not [n for n in names if n.split(".")[0] == "tbde"], names
+
+
+def test_need_and_config_error_come_from_tbde_config():
+    """One home for the shared validation: no module takes it from where it used to live."""
+    shared = {"ConfigError", "need", "one_of", "seed_field", "check_keys"}
+    for path in ROOT.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module and node.module != "tbde.config":
+                taken = shared & {a.name for a in node.names}
+                assert not taken, f"{path.relative_to(ROOT)} takes {taken} from {node.module}"
 
 
 def test_the_world_never_imports_torch_or_an_rl_library():

@@ -46,7 +46,7 @@ def test_a_misspelt_option_is_an_error_listing_the_valid_names(compose_cfg, name
                                       "preset=smok"])
 def test_a_group_pick_that_is_no_name_is_refused_before_hydra(override):
     from tbde.cli.configs import check_group_picks
-    from tbde.world.config import ConfigError
+    from tbde.config import ConfigError
 
     group = override.split("=")[0]
     with pytest.raises(ConfigError, match=rf"^{group} must be one of \[.*'(nearest_frontier|smoke)'"):
@@ -120,8 +120,8 @@ def test_workers_beyond_the_machine_are_capped_with_a_warning(capsys):
 
 
 def test_a_world_too_large_for_memory_is_refused_with_the_figure(monkeypatch):
+    from tbde.config import ConfigError
     from tbde.world import budget, random_map
-    from tbde.world.config import ConfigError
 
     with pytest.raises(ConfigError, match=r"random_map\(size=40000\).*needs about [\d.]+ GiB.*available"):
         random_map(0, size=40000)  # refused before a byte of it is allocated

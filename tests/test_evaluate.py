@@ -212,6 +212,23 @@ def test_paired_ratio_is_computed_per_episode():
     assert "| time / nearest_frontier | distance / nearest_frontier | time / x | distance / x |" in two
 
 
+def test_the_papers_learned_rows_are_labelled_and_never_beside_ours():
+    rows = [
+        {"method": m, "team_size": "2", "comm_range_m": "5", "map_id": "0", "run": "0", "time_s": str(t),
+         "distance_m": str(2 * t), "completed": "1"}
+        for m, t in [("nearest_frontier", 30), ("tbde_net", 20), ("dme_drl:mine", 40)]
+    ]
+    lines = table_markdown(rows).splitlines()
+    ours = next(x for x in lines if x.startswith("| 2 | tbde_net |"))
+    assert "| 20.0 | 40.0 | – | – |" in ours  # no paper figures beside our candidate policy
+    assert any(x.startswith("| 2 | dme_drl:mine | 1 | 100% | 40.0 | 80.0 | – | – |") for x in lines)
+    assert "| 2 | TBDE-Net (paper) | – | – | – | – | 31.2 | 78.7 | – | – |" in lines  # the paper's row
+    assert "| 2 | DME-DRL (paper) | – | – | – | – | 36.0 | 93.7 | – | – |" in lines
+    assert "| 34.6 | 88.4 |" in next(x for x in lines if x.startswith("| 2 | nearest_frontier |"))
+    classical = table_markdown([r for r in rows if r["method"] == "nearest_frontier"])
+    assert "(paper) |" not in classical  # the paper's learned rows only where the sweep ran ours
+
+
 def test_bad_input_fails_before_any_episode(tmp_path, monkeypatch, small_sweep, map_folder):
     monkeypatch.setattr(sweep_mod, "run_task", lambda *a: pytest.fail("an episode ran"))
     with pytest.raises(ValueError, match="no_such_method"):
@@ -297,9 +314,9 @@ def test_a_sweep_extended_with_a_method_reports_its_ratios(tmp_path):
 
 def test_several_checkpoints_are_labelled_methods_of_one_sweep(compose_cfg):
     from tbde.cli.evaluate import build_sweep
+    from tbde.config import ConfigError
     from tbde.methods import PolicyMethod, make_method
     from tbde.methods.tbde_net import SHIPPED_CHECKPOINT
-    from tbde.world.config import ConfigError
 
     cfg = compose_cfg("eval", f"checkpoints=[bc:{SHIPPED_CHECKPOINT},ppo:{SHIPPED_CHECKPOINT}]",
                       "methods=[nearest_frontier]")

@@ -7,6 +7,7 @@ import pytest
 import torch
 from tensordict.nn import InteractionType, set_interaction_type
 
+from tbde.config import ConfigError
 from tbde.envs.keys import ACTION, IS_INIT, LOGITS, RECURRENT_C, RECURRENT_H, next_key
 from tbde.envs.observation import observation_tensordict, observe
 from tbde.methods import NearestFrontier, PolicyMethod
@@ -16,7 +17,6 @@ from tbde.modules.config import HeadConfig, ModelConfig
 from tbde.modules.factory import build_actor_critic
 from tbde.modules.inference import fast_inference, inference_context, quantize_int8
 from tbde.world import ExplorationWorld
-from tbde.world.config import ConfigError
 
 SIZE = 40
 SMALL = dict(d_model=32, n_layers=2, n_heads=2, mlp_hidden=[32], lstm_hidden=32,

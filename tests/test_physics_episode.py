@@ -13,6 +13,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from tbde.config import ConfigError
 from tbde.physics.config import RobotConfig
 from tbde.physics.control import ControlConfig, PurePursuit, wheel_speeds
 from tbde.physics.harness import PhysicsEpisode
@@ -20,7 +21,6 @@ from tbde.physics.sim_config import OUTCOMES, SimConfig, physics_planner
 from tbde.planner import ExplorationPlanner, OccupancyGrid, TeamMessages
 from tbde.world import ExplorationWorld, GridMap, WorldConfig, random_map
 from tbde.world.cells import FREE, OBSTACLE, UNKNOWN
-from tbde.world.config import ConfigError
 
 RES = 0.1
 

@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 
+from tbde.config import ConfigError
 from tbde.methods import make_method
 from tbde.planner import ExplorationPlanner, OccupancyGrid, TeamMessages
 from tbde.world import ExplorationWorld, WorldConfig, random_map
 from tbde.world.cells import FREE, OBSTACLE, UNKNOWN
-from tbde.world.config import ConfigError
 from tbde.world.types import GoalError
 
 

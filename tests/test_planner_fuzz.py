@@ -30,10 +30,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from tbde.config import ConfigError
 from tbde.planner import ExplorationPlanner, OccupancyGrid, TeamMessages
 from tbde.planner.api import ESCAPE_RADII
 from tbde.world.cells import FREE, OBSTACLE, UNKNOWN
-from tbde.world.config import ConfigError
 from tbde.world.planning import (
     PathsFrom,
     Planner,

@@ -142,8 +142,8 @@ def test_a_changed_map_or_corrupt_file_of_a_sim_sweep_is_refused(tmp_path, monke
 
 def test_sim_defaults_follow_the_users_methods_and_teams():
     """tbde-sim team_sizes=[2] failed: the video's team defaulted to 3; methods without tbde_net, the same."""
+    from tbde.config import ConfigError
     from tbde.physics.run_config import SimRunConfig
-    from tbde.world.config import ConfigError
 
     default = SimRunConfig()
     assert (default.baseline, default.video_method, default.video_team_size) == \

@@ -8,12 +8,13 @@ import pytest
 import torch
 from torchrl.envs import InitTracker, TransformedEnv
 
+from tbde.config import ConfigError
 from tbde.envs import keys
 from tbde.envs.torchrl_env import ExplorationEnv
 from tbde.modules.candidates import make_candidate_actor_critic, make_candidate_value
 from tbde.modules.checkpoint import CheckpointError
 from tbde.objectives import PPOConfig, make_ppo_loss, prepare_batch
-from tbde.world.config import ConfigError, RewardWeights, WorldConfig
+from tbde.world.config import RewardWeights, WorldConfig
 
 
 def _turn_env(small_map, comm_range_m: float, n: int = 3) -> ExplorationEnv:

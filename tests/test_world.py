@@ -7,10 +7,11 @@ import math
 import numpy as np
 import pytest
 
+from tbde.config import ConfigError
 from tbde.methods import NearestFrontier
 from tbde.methods.episode import run_episode
 from tbde.world.cells import FREE, OBSTACLE, UNKNOWN
-from tbde.world.config import ConfigError, RewardWeights, WorldConfig
+from tbde.world.config import RewardWeights, WorldConfig
 from tbde.world.frontiers import frontier_mask
 from tbde.world.maps import GridMap, random_map
 from tbde.world.world import ExplorationWorld, GoalError, PlacementError

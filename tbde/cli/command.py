@@ -13,8 +13,8 @@ import os
 import pathlib
 import sys
 
+from tbde.config import ConfigError
 from tbde.world.budget import check_world_memory
-from tbde.world.config import ConfigError
 
 
 def default_run_folder(command: str) -> pathlib.Path:

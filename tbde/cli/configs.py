@@ -11,13 +11,14 @@ import pathlib
 
 from hydra.core.config_store import ConfigStore
 
+from tbde.config import ConfigError
 from tbde.evaluation.config import EvalConfig, ExploreConfig, ProtocolConfig
 from tbde.methods.config import METHODS, method_schema
 from tbde.modules.config import ModelConfig
 from tbde.objectives.config import AlgoConfig, MADDPGConfig, PPOConfig
 from tbde.physics.run_config import SimRunConfig
 from tbde.training.config import CollectorConfig, LoggerConfig, TrainConfig, TrainerConfig
-from tbde.world.config import ConfigError, WorldConfig
+from tbde.world.config import WorldConfig
 
 #: an absolute path (hydra.main takes it as is), inside the installed package: editable or wheel alike
 CONFIG_DIR = str(pathlib.Path(__file__).resolve().parents[1] / "configs")

@@ -14,13 +14,13 @@ from omegaconf import DictConfig, OmegaConf
 
 from tbde.cli.command import interrupted, owned_folder, refuse, sweep_folder, sweep_workers
 from tbde.cli.configs import CONFIG_DIR
+from tbde.config import need
 from tbde.evaluation import Sweep, SweepError, folder_maps, random_maps, run_sweep, write_report
 from tbde.evaluation.config import EvalConfig
 from tbde.evaluation.report import check_baselines
 from tbde.evaluation.sweep import CURVE_COLUMNS, RESULT_COLUMNS, read_rows
 from tbde.methods.config import method_params
 from tbde.methods.registry import learned_method
-from tbde.world.config import need
 
 COMMAND = "tbde-eval"
 

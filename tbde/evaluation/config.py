@@ -6,8 +6,9 @@ import importlib.util
 from dataclasses import dataclass, field
 from typing import Any
 
+from tbde.config import ConfigError, need, one_of, seed_field
 from tbde.evaluation.video import check_video_path
-from tbde.world.config import ConfigError, WorldConfig, need, one_of, seed_field
+from tbde.world.config import WorldConfig
 
 #: where the episodes of tbde-eval and tbde-sim run: this machine (``workers=`` processes) or Ray tasks
 LAUNCHERS = ("local", "ray")

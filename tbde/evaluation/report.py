@@ -10,24 +10,30 @@ from collections import defaultdict
 
 import numpy as np
 
-# Table 2 of the paper: (team size, method) -> (time s, distance m). Its range is not stated.
+# Table 2 of the paper: (team size, method) -> (time s, distance m). Its range is not stated. The classical
+# methods are keyed by our name for the same algorithm and sit beside our rows. The paper's learned models
+# are rows of their own (PAPER_LEARNED): our tbde_net and dme_drl run other networks (the checkpoint each
+# was given; by default the shipped frontier-candidate policy and our DME-DRL), so the paper's figures
+# never sit beside them.
 PAPER_TABLE2 = {
-    (2, "tbde_net"): (31.2, 78.7),
+    (2, "TBDE-Net (paper)"): (31.2, 78.7),
     (2, "nearest_frontier"): (34.6, 88.4),
     (2, "next_best_view"): (38.2, 101.8),
     (2, "planning_based"): (35.9, 92.2),
-    (2, "dme_drl"): (36.0, 93.7),
-    (3, "tbde_net"): (23.0, 85.3),
+    (2, "DME-DRL (paper)"): (36.0, 93.7),
+    (3, "TBDE-Net (paper)"): (23.0, 85.3),
     (3, "nearest_frontier"): (25.6, 91.5),
     (3, "next_best_view"): (28.8, 104.7),
     (3, "planning_based"): (25.8, 94.9),
-    (3, "dme_drl"): (26.0, 94.4),
-    (4, "tbde_net"): (21.3, 91.9),
+    (3, "DME-DRL (paper)"): (26.0, 94.4),
+    (4, "TBDE-Net (paper)"): (21.3, 91.9),
     (4, "nearest_frontier"): (23.6, 111.9),
     (4, "next_best_view"): (27.4, 108.1),
     (4, "planning_based"): (24.6, 96.4),
-    (4, "dme_drl"): (24.4, 95.2),
+    (4, "DME-DRL (paper)"): (24.4, 95.2),
 }
+# our learned method -> the paper's row of the same name, shown under ours when a sweep ran it
+PAPER_LEARNED = {"tbde_net": "TBDE-Net (paper)", "dme_drl": "DME-DRL (paper)"}
 BASELINE = "nearest_frontier"
 RATIO_COLUMNS = [
     "team_size", "comm_range_m", "method", "baseline", "key", "pairs",
@@ -124,7 +130,11 @@ def table_markdown(rows: list[dict], baselines=(BASELINE,)) -> str:
         "completed (ratios.csv also has the ratio of mean values, with a bootstrap interval). An episode "
         "that ends with nothing reachable left to see but the completion rule unmet is *exhausted*, "
         "counted apart. "
-        "Paper: Table 2 of the TBDE-Net paper (its communication range is not stated).",
+        "Paper: Table 2 of the TBDE-Net paper (its communication range is not stated), beside our row of "
+        "the same classical method. `tbde_net` and `dme_drl` rows are this project's networks, run from "
+        "the checkpoint the sweep gave them (by default the shipped ones: the frontier-candidate policy "
+        "and our DME-DRL; `<method>:<label>` from `checkpoints=`); the paper's own models are the rows "
+        "`TBDE-Net (paper)` and `DME-DRL (paper)`, with its figures only.",
         "",
     ]
     ratio_heads = [f"{what} / {b}" for b in baselines for what in ("time", "distance")]
@@ -145,7 +155,7 @@ def table_markdown(rows: list[dict], baselines=(BASELINE,)) -> str:
                 ok = [r for r in eps if int(r["completed"])]
                 t = mean_ci([_num(r, "time_s") for r in ok])
                 d = mean_ci([_num(r, "distance_m") for r in ok])
-                paper = PAPER_TABLE2.get((n, method.split(":", 1)[0]))  # tbde_net:<label> too
+                paper = PAPER_TABLE2.get((n, method))  # classical methods only (PAPER_LEARNED)
                 here = [r for r in rows if r["comm_range_m"] == comm and int(r["team_size"]) == n]
                 ratios = [
                     _fmt(*mean_ci(paired_ratios(here, method, key, b))[:2], digits=3)
@@ -161,6 +171,12 @@ def table_markdown(rows: list[dict], baselines=(BASELINE,)) -> str:
                     f"{paper[0] if paper else '–'} | {paper[1] if paper else '–'} | "
                     + " | ".join(ratios) + " |"
                 )
+            ran = {r["method"].split(":", 1)[0] for r in sub if int(r["team_size"]) == n}
+            for ours, label in PAPER_LEARNED.items():
+                if ours in ran and (n, label) in PAPER_TABLE2:
+                    t_p, d_p = PAPER_TABLE2[(n, label)]
+                    lines.append(f"| {n} | {label} | – | – | – | – | {t_p} | {d_p} | "
+                                 + " | ".join("–" for _ in ratio_heads) + " |")
         lines.append("")
     return "\n".join(lines)
 

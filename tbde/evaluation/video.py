@@ -17,7 +17,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from tbde.world.config import ConfigError, need
+from tbde.config import ConfigError, need
 
 VIDEO_SUFFIXES = (".gif", ".mp4")
 

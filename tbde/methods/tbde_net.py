@@ -20,6 +20,7 @@ import pathlib
 import torch
 from tensordict.nn import InteractionType, set_interaction_type
 
+from tbde.config import one_of
 from tbde.envs.keys import ACTING, ACTION, IS_INIT, LOGITS, RECURRENT_C, RECURRENT_H, next_key
 from tbde.envs.observation import observation_tensordict, observe
 from tbde.methods.base import Method
@@ -29,7 +30,6 @@ from tbde.modules.inference import INFERENCE_MODES, inference_context, quantize_
 from tbde.modules.memory import find_lstm
 from tbde.modules.policy import policy_sectors, uses_distances
 from tbde.world.candidates import CandidateBuilder
-from tbde.world.config import one_of
 from tbde.world.world import ExplorationWorld
 
 #: The checkpoint shipped with the package (the paper's world, teams of 2 to 4; docs/results.md).

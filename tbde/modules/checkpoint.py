@@ -20,8 +20,8 @@ import zipfile
 
 import torch
 
+from tbde.config import ConfigError
 from tbde.modules.config import ModelConfig
-from tbde.world.config import ConfigError
 
 FORMAT = "tbde-checkpoint/1"
 

@@ -7,10 +7,10 @@ checked when ``OmegaConf.to_object`` builds them (``__post_init__``).
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from tbde.world.config import ConfigError, need, one_of
+from tbde.config import check_keys, need, one_of
 
 ENCODERS = ("transformer", "cnn")
 MEMORIES = ("lstm", "none")
@@ -125,10 +125,7 @@ class ModelConfig:
 
 
 def _build(cls, values: dict, where: str):
-    known = {f.name: f for f in fields(cls)}
-    unknown = sorted(set(values) - set(known))
-    if unknown:
-        raise ConfigError(f"unknown {where} keys {unknown}; allowed: {sorted(known)}")
+    check_keys(where, cls, values)
     nested = {"head": HeadConfig, "critic": CriticConfig, "cnn": CNNConfig}
     for key, sub in nested.items():
         if key in values and isinstance(values[key], dict) and cls is ModelConfig:

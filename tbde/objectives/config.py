@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from tbde.world.config import need, one_of
+from tbde.config import need, one_of
 
 DISCOUNTS = ("step", "time")
 LOSS_FUNCTIONS = ("l2", "smooth_l1")

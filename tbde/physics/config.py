@@ -8,10 +8,10 @@ from __future__ import annotations
 
 import math
 import numbers
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from tbde.world.config import ConfigError, need
+from tbde.config import ConfigError, check_keys, need
 
 __all__ = ["LidarConfig", "MappingConfig", "PhysicsConfig", "RobotConfig", "WHEEL_HALF_WIDTH_M",
            "CHASSIS_CLEARANCE_M"]
@@ -173,22 +173,13 @@ class PhysicsConfig:
     @classmethod
     def from_dict(cls, values: dict) -> PhysicsConfig:
         """Build from a plain mapping (a Hydra config section); unknown keys are an error naming them."""
-        _check_keys("physics", cls, values)
+        check_keys("physics config", cls, values)
         return cls(**values)
 
     def to_dict(self) -> dict:
         return asdict(self)
 
 
-def _check_keys(where: str, cls: type, values: Any) -> None:
-    if not isinstance(values, dict):
-        raise ConfigError(f"{where} must be a mapping, got {type(values).__name__}")
-    known = {f.name for f in fields(cls)}
-    unknown = sorted(set(values) - known)
-    if unknown:
-        raise ConfigError(f"unknown {where} config keys {unknown}; allowed: {sorted(known)}")
-
-
 def _nested_from_dict(name: str, cls: type, values: dict) -> Any:
-    _check_keys(name, cls, values)
+    check_keys(f"{name} config", cls, values)
     return cls(**values)

@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from tbde.config import need
 from tbde.physics.config import RobotConfig
-from tbde.world.config import need
 
 
 @dataclass

@@ -17,6 +17,7 @@ import cv2
 import mujoco
 import numpy as np
 
+from tbde.config import need
 from tbde.physics.control import PurePursuit, StuckMonitor, wheel_speeds, wrap
 from tbde.physics.lidar import Lidar
 from tbde.physics.mapping import LogOddsMap, merge
@@ -24,7 +25,6 @@ from tbde.physics.scene import build_scene, cell_to_xy, place_robots, xy_to_cell
 from tbde.physics.sim_config import PhysicsMetrics, SimConfig
 from tbde.planner import ExplorationPlanner, OccupancyGrid, TeamMessages
 from tbde.world.cells import FREE, OBSTACLE, UNKNOWN
-from tbde.world.config import need
 from tbde.world.frontiers import goal_is_live
 from tbde.world.maps import GridMap
 from tbde.world.planning import PathsFrom, Planner, disk_kernel, nearest_traversable, traversable_mask

@@ -7,9 +7,9 @@ import numbers
 import mujoco
 import numpy as np
 
+from tbde.config import need
 from tbde.physics.config import LidarConfig
 from tbde.physics.scene import GROUP_ROBOTS, GROUP_WALLS, SceneIndex
-from tbde.world.config import need
 
 __all__ = ["Lidar"]
 

@@ -17,9 +17,9 @@ import numbers
 import numpy as np
 from numba import njit
 
+from tbde.config import need
 from tbde.physics.config import MappingConfig
 from tbde.physics.scene import xy_to_cell
-from tbde.world.config import need
 
 __all__ = ["LogOddsMap", "merge"]
 

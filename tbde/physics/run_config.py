@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from tbde.config import need, seed_field
 from tbde.evaluation.config import RayConfig, check_launcher
 from tbde.physics.sim_config import SimConfig
-from tbde.world.config import need, seed_field
 
 
 @dataclass

@@ -16,8 +16,9 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from tbde.config import need
 from tbde.physics.config import CHASSIS_CLEARANCE_M, WHEEL_HALF_WIDTH_M, RobotConfig
-from tbde.world.config import MAX_ROBOTS, need
+from tbde.world.config import MAX_ROBOTS
 from tbde.world.maps import GridMap
 
 __all__ = ["SceneIndex", "WALL_HEIGHT_M", "build_scene", "cell_to_xy", "place_robots", "wall_boxes",

@@ -5,10 +5,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields
 
+from tbde.config import need
 from tbde.physics.config import PhysicsConfig
 from tbde.physics.control import ControlConfig
 from tbde.planner import ExplorationPlanner
-from tbde.world.config import PAPER_AREA_M2, PAPER_TIME_CAP_S, need
+from tbde.world.config import PAPER_AREA_M2, PAPER_TIME_CAP_S
 
 OUTCOMES = ("completed", "exhausted", "truncated")
 

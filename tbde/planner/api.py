@@ -14,11 +14,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from tbde.config import need
 from tbde.methods.registry import METHODS, make_method
 from tbde.planner.occupancy import FREE_THRESHOLD, OCCUPIED_THRESHOLD, OccupancyGrid, is_integer, is_real
 from tbde.planner.snapshot import DecisionSnapshot
 from tbde.world.cells import FREE, UNKNOWN
-from tbde.world.config import WorldConfig, need
+from tbde.world.config import WorldConfig
 from tbde.world.frontiers import frontier_cells_near, frontier_targets, goal_is_live
 from tbde.world.planning import (
     PathsFrom,

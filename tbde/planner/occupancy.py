@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from tbde.config import need
 from tbde.world.cells import FREE, OBSTACLE, UNKNOWN
-from tbde.world.config import need
 
 
 def is_integer(value) -> bool:

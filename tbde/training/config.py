@@ -10,10 +10,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from tbde.config import need, one_of, seed_field
 from tbde.methods.registry import CLASSICAL_METHODS
 from tbde.modules.config import ModelConfig
 from tbde.objectives.config import AlgoConfig, MADDPGConfig
-from tbde.world.config import WorldConfig, need, one_of, seed_field
+from tbde.world.config import WorldConfig
 
 LOGGER_BACKENDS = ("wandb", "csv")
 WANDB_MODES = ("offline", "online", "disabled")

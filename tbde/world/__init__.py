@@ -3,7 +3,8 @@
 numpy, OpenCV and numba only: nothing here imports torch, gymnasium or any policy.
 """
 
-from tbde.world.config import ConfigError, RewardWeights, WorldConfig
+from tbde.config import ConfigError
+from tbde.world.config import RewardWeights, WorldConfig
 from tbde.world.map_files import load_map, save_map
 from tbde.world.maps import GridMap, MapError, random_map
 from tbde.world.world import (

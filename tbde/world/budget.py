@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import os
 
-from tbde.world.config import ConfigError
+from tbde.config import ConfigError
 
 BYTES_PER_CELL = 256
 BYTES_PER_CELL_PER_ROBOT = 64

@@ -6,31 +6,12 @@ import math
 import numbers
 from dataclasses import asdict, dataclass, field, fields
 
+from tbde.config import ConfigError, check_keys, need, one_of
 from tbde.world.frontiers import PIPELINES
 
 MAX_ROBOTS = 8
 PAPER_AREA_M2 = 22.2 * 22.2
 PAPER_TIME_CAP_S = 300.0
-
-
-class ConfigError(ValueError):
-    """A configuration value out of its allowed range; the message names the field."""
-
-
-def need(ok: bool, field: str, allowed: str, value) -> None:
-    """Raise ConfigError "<field> must be <allowed>, got <value>" unless ``ok`` (every schema's check)."""
-    if not ok:
-        raise ConfigError(f"{field} must be {allowed}, got {value!r}")
-
-
-def one_of(field: str, value, choices) -> None:
-    need(value in choices, field, f"one of {list(choices)}", value)
-
-
-def seed_field(field: str, value) -> None:
-    """A seed is an integer in 0 .. 2**63 - 1 (numpy and torch take no negative seed)."""
-    ok = isinstance(value, int) and not isinstance(value, bool) and 0 <= value < 2**63
-    need(ok, field, "an integer in 0 .. 2**63 - 1", value)
 
 
 REWARD_KINDS = ("paper", "time")
@@ -125,20 +106,14 @@ class WorldConfig:
     @classmethod
     def from_dict(cls, values: dict) -> WorldConfig:
         """Build from a plain mapping (a Hydra config section); unknown keys are an error."""
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise ConfigError(f"unknown world config keys {unknown}; allowed: {sorted(known)}")
+        check_keys("world config", cls, values)
         values = dict(values)
         comm = values.get("comm_range_m")
         if isinstance(comm, str) and comm.lower() in ("inf", "infinity"):
             values["comm_range_m"] = math.inf
         reward = values.get("reward")
         if reward is not None and not isinstance(reward, RewardWeights):
-            allowed = {f.name for f in fields(RewardWeights)}
-            bad = sorted(set(reward) - allowed)
-            if bad:
-                raise ConfigError(f"unknown reward keys {bad}; allowed: {sorted(allowed)}")
+            check_keys("reward", RewardWeights, reward)
             values["reward"] = RewardWeights(**reward)
         return cls(**values)
 
