@@ -7,10 +7,10 @@ field, what is allowed and what was given.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import fields
+from dataclasses import dataclass, fields
 from typing import Any
 
-__all__ = ["ConfigError", "check_keys", "need", "one_of", "seed_field"]
+__all__ = ["ConfigError", "RayConfig", "check_keys", "need", "one_of", "seed_field"]
 
 
 class ConfigError(ValueError):
@@ -42,3 +42,22 @@ def check_keys(where: str, cls: type, values: Any) -> None:
     unknown = sorted(set(values) - known)
     if unknown:
         raise ConfigError(f"unknown {where} keys {unknown}; allowed: {sorted(known)}")
+
+
+@dataclass
+class RayConfig:
+    """The Ray cluster of ``launcher=ray`` (tbde-eval, tbde-sim) and ``collector=ray`` (tbde-train):
+    ``address`` of a running one ("auto": the one on this machine, or "<head ip>:6379"; ``ray start --head``
+    prints it), or null: a new local Ray instance of ``num_cpus`` CPUs (null: all of this machine's)."""
+
+    address: str | None = None
+    num_cpus: int | None = None  # the local instance's CPUs; null with an address (the cluster sets its own)
+
+    def __post_init__(self):
+        self.check()
+
+    def check(self) -> None:
+        need(self.num_cpus is None or (isinstance(self.num_cpus, int) and self.num_cpus >= 1), "ray.num_cpus",
+             "null or an integer >= 1", self.num_cpus)
+        need(self.address is None or self.num_cpus is None, "ray.num_cpus",
+             "null when ray.address names a running cluster (its CPUs are set by ray start)", self.num_cpus)

@@ -13,9 +13,9 @@ import time
 import pytest
 
 import tbde.evaluation.sweep as sweep_mod
-from tbde.config import ConfigError
+from tbde.config import ConfigError, RayConfig
 from tbde.evaluation import Sweep, SweepError, folder_maps, random_maps, run_sweep
-from tbde.evaluation.config import RayConfig, check_launcher
+from tbde.evaluation.config import check_launcher
 from tbde.evaluation.sweep import RESULT_COLUMNS, read_rows, run_task
 
 

@@ -6,7 +6,7 @@ import importlib.util
 from dataclasses import dataclass, field
 from typing import Any
 
-from tbde.config import ConfigError, need, one_of, seed_field
+from tbde.config import ConfigError, RayConfig, need, one_of, seed_field
 from tbde.evaluation.video import check_video_path
 from tbde.world.config import WorldConfig
 
@@ -14,21 +14,10 @@ from tbde.world.config import WorldConfig
 LAUNCHERS = ("local", "ray")
 
 
-@dataclass
-class RayConfig:
-    """``launcher=ray``: a cluster's address, or the size of a local Ray instance started for the sweep."""
-
-    address: str | None = None  # None: a new local Ray instance; "auto" or "<head ip>:6379": a cluster
-    num_cpus: int | None = None  # CPUs of the local instance (None: all of this machine's)
-
-
 def check_launcher(launcher: str, ray: RayConfig) -> None:
     """Fail early on a launcher that cannot run: an unknown name, clashing Ray settings, Ray not installed."""
     one_of("launcher", launcher, LAUNCHERS)
-    need(ray.num_cpus is None or (isinstance(ray.num_cpus, int) and ray.num_cpus >= 1), "ray.num_cpus",
-         "null or an integer >= 1", ray.num_cpus)
-    need(ray.address is None or ray.num_cpus is None, "ray.num_cpus",
-         "null when ray.address names a running cluster (its CPUs are set by ray start)", ray.num_cpus)
+    ray.check()
     if launcher == "ray" and importlib.util.find_spec("ray") is None:
         raise ConfigError('launcher=ray needs Ray, which is not installed: pip install "tbde[ray]"')
 

@@ -21,7 +21,8 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 
 import numpy as np
 
-from tbde.evaluation.config import RayConfig, check_launcher
+from tbde.config import RayConfig
+from tbde.evaluation.config import check_launcher
 from tbde.evaluation.store import SweepError
 
 

@@ -26,7 +26,8 @@ from functools import lru_cache
 import numpy as np
 from tqdm import tqdm
 
-from tbde.evaluation.config import RayConfig, check_launcher
+from tbde.config import RayConfig
+from tbde.evaluation.config import check_launcher
 from tbde.evaluation.launch import run_tasks
 from tbde.evaluation.store import (
     Columns,

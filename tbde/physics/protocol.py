@@ -15,7 +15,7 @@ import pathlib
 import time
 from dataclasses import asdict, dataclass, field
 
-from tbde.evaluation.config import RayConfig
+from tbde.config import RayConfig
 from tbde.evaluation.store import Columns, input_digests, resume_record
 from tbde.evaluation.sweep import (
     MapSource,

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from tbde.config import need, seed_field
-from tbde.evaluation.config import RayConfig, check_launcher
+from tbde.config import RayConfig, need, seed_field
+from tbde.evaluation.config import check_launcher
 from tbde.physics.sim_config import SimConfig
 
 

@@ -20,11 +20,12 @@ from torchrl.collectors import Collector, MultiSyncCollector
 from torchrl.envs import Compose, InitTracker, RewardSum, TransformedEnv
 from torchrl.envs.transforms import Transform
 
+from tbde.config import RayConfig
 from tbde.envs.keys import EPISODE_REWARD, REWARD
 from tbde.envs.torchrl_env import ExplorationEnv
 from tbde.modules.memory import find_lstm, primer
 from tbde.modules.policy import policy_sectors, uses_distances
-from tbde.training.config import CollectorConfig, RayConfig
+from tbde.training.config import CollectorConfig
 from tbde.world.config import WorldConfig
 from tbde.world.maps import GridMap
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from tbde.config import need, one_of, seed_field
+from tbde.config import RayConfig, need, one_of, seed_field
 from tbde.methods.registry import CLASSICAL_METHODS
 from tbde.modules.config import ModelConfig
 from tbde.objectives.config import AlgoConfig, MADDPGConfig
@@ -105,20 +105,6 @@ class CollectorConfig:
              f"a multiple of collector.workers ({self.workers})", self.frames_per_batch)
         need(self.weight_sync_every >= 1, "collector.weight_sync_every", ">= 1", self.weight_sync_every)
         need(self.cpus_per_worker > 0, "collector.cpus_per_worker", "> 0", self.cpus_per_worker)
-
-
-@dataclass
-class RayConfig:
-    """The Ray cluster of ``collector=ray``: ``address`` of a running one (``ray start --head`` prints
-    it; "auto": the one on this machine), or null: a local Ray instance of ``num_cpus`` CPUs."""
-
-    address: str | None = None
-    num_cpus: int | None = None  # the local instance's CPUs (null: all); unused with an address
-
-    def __post_init__(self):
-        need(self.num_cpus is None or self.num_cpus >= 1, "ray.num_cpus", ">= 1 or null", self.num_cpus)
-        need(self.address is None or self.num_cpus is None, "ray.num_cpus",
-             "null with ray.address (the cluster has its own CPUs)", self.num_cpus)
 
 
 @dataclass

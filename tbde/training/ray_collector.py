@@ -14,7 +14,8 @@ import sys
 
 from tensordict import TensorDict
 
-from tbde.training.config import CollectorConfig, RayConfig
+from tbde.config import RayConfig
+from tbde.training.config import CollectorConfig
 
 EXTRA = "pip install 'tbde[ray]'"
 
