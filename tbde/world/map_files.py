@@ -54,6 +54,35 @@ def load_map(
     only `free_thresh` changes the result; `occupied_thresh` is still validated.
 
     The map is named after the file stem. Every bad input raises MapError naming the file.
+
+    Examples:
+        A 6 m x 4 m room drawn as an image (white free, black walls), then the same image through
+        a ROS ``map_server`` yaml at 5 cm a cell:
+
+        >>> import pathlib, tempfile
+        >>> import cv2, numpy as np
+        >>> from tbde.world import load_map
+        >>> folder = pathlib.Path(tempfile.mkdtemp())
+        >>> image = np.full((40, 60), 254, np.uint8)
+        >>> image[[0, -1], :] = image[:, [0, -1]] = 0  # the outer walls
+        >>> image[:30, 30] = 0  # an inner wall, with a 0.9 m gap at the bottom
+        >>> cv2.imwrite(str(folder / "room.png"), image)
+        True
+        >>> grid = load_map(folder / "room.png")
+        >>> grid.name, grid.shape, grid.resolution, int(grid.occupied.sum())
+        ('room', (40, 60), 0.1, 225)
+        >>> bool(grid.occupied[10, 30]), bool(grid.occupied[35, 30])  # wall, gap
+        (True, False)
+        >>> _ = (folder / "room.yaml").write_text(
+        ...     "image: room.png\\nresolution: 0.05\\norigin: [-1.0, -1.0, 0.0]\\n"
+        ...     "negate: 0\\noccupied_thresh: 0.65\\nfree_thresh: 0.196\\n")
+        >>> ros = load_map(folder / "room.yaml")
+        >>> ros.resolution, ros.origin, bool((ros.occupied == grid.occupied).all())
+        (0.05, (-1.0, -1.0, 0.0), True)
+        >>> load_map(folder / "nowhere.yaml")  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        tbde.world.maps.MapError: map file not found: ...nowhere.yaml
     """
     p = pathlib.Path(os.fspath(path))
     if not p.exists():

@@ -49,7 +49,28 @@ class ExplorationWorld(WorldQueries):
     """The ground truth, every robot's local map and the server's global map, in one simulation.
 
     This file holds the simulation (reset, step, events, termination, reward); the read side (what
-    each robot knows, the metrics) is `tbde.world.queries.WorldQueries`."""
+    each robot knows, the metrics) is `tbde.world.queries.WorldQueries`.
+
+    Examples:
+        Two robots with a 3 m LiDAR on a 4.8 m map, each sent to its nearest frontier target until
+        the team has explored 99 % of the free space; the same map, config and seed repeat exactly:
+
+        >>> from tbde.world import ExplorationWorld, WorldConfig, random_map
+        >>> def explore(seed):
+        ...     world = ExplorationWorld(random_map(3, size=48), WorldConfig(n_robots=2, sensor_range_m=3.0),
+        ...                              seed=seed)
+        ...     asking = world.reset()  # the robots that need a goal now
+        ...     while not world.done:
+        ...         targets = {r: world.targets(r) for r in asking}
+        ...         world.step({r: t.cells[t.nearest()] for r, t in targets.items()})
+        ...         asking = world.asking
+        ...     return world.metrics()
+        >>> m = explore(seed=0)
+        >>> m.outcome, m.coverage >= 0.99, m.time_s > 0
+        ('completed', True, True)
+        >>> explore(seed=0).summary() == m.summary()
+        True
+    """
 
     _reference = False  # tests: compute frontiers and reachability from scratch (tbde/world/incremental.py)
 
