@@ -89,6 +89,37 @@ class ExplorationPlanner:
     radius, sensor range for information gain, communication range, speed, frontier pipeline and minimum
     cluster size) are those of the grid world unless given. Cells at or above ``occupied_threshold`` percent
     are obstacles, at or below ``free_threshold`` free, the rest unknown.
+
+    Examples:
+        A 3 m x 3 m map at 0.1 m a cell whose left half the team has seen; robot 0 asks for a goal and gets
+        the frontier cell nearest it, on the edge of the known half, in metres:
+
+        >>> import numpy as np
+        >>> from tbde.planner import ExplorationPlanner, OccupancyGrid, TeamMessages
+        >>> data = np.full((30, 30), -1, dtype=np.int8)  # ROS: -1 unknown, 0..100 occupancy in percent
+        >>> data[:, :15] = 0  # the left half seen free
+        >>> data[[0, -1], :15] = 100  # with walls around it
+        >>> data[:, 0] = 100
+        >>> grid = OccupancyGrid(data, width=30, height=30, resolution=0.1)
+        >>> planner = ExplorationPlanner("nearest_frontier", n_robots=2)
+        >>> poses = [(0.5, 1.5), (0.5, 0.5)]  # x, y in metres
+        >>> goals = planner.plan([grid, grid], poses, TeamMessages.in_contact(poses), asking=[0])
+        >>> {r: (round(x, 2), round(y, 2)) for r, (x, y) in goals.items()}
+        {0: (1.45, 1.55)}
+        >>> int(data[15, 14]), int(data[15, 15])  # the goal's cell (iy 15, ix 14) is free, beside unknown
+        (0, -1)
+
+        A map with nothing left to explore gives None, and a wrong input is refused naming the field:
+
+        >>> walls = np.zeros((30, 30), dtype=np.int8)
+        >>> walls[[0, -1], :] = walls[:, [0, -1]] = 100
+        >>> planner.reset()  # a new episode
+        >>> planner.plan([OccupancyGrid(walls, 30, 30, 0.1)] * 2, poses)
+        {0: None, 1: None}
+        >>> planner.plan([grid, grid], [(0.5, 1.5), (9.0, 0.5)])  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        tbde.config.ConfigError: poses[1] must be inside the map ...
     """
 
     def __init__(self, method: str = "nearest_frontier", n_robots: int = 2, *, robot_radius_m: float = 0.15,
