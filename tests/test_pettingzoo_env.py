@@ -9,9 +9,10 @@ import pytest
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 from pettingzoo.test.state_test import test_parallel_env as pettingzoo_state_test
 
-from tbde.envs.keys import AGENT_OBS, REWARD_TERM_NAMES, STATE_ENTRIES
+from tbde.envs.keys import REWARD_TERM_NAMES
 from tbde.envs.observation import observe
 from tbde.envs.pettingzoo_env import MultiRobotExplorationParallelEnv
+from tbde.envs.schema import entries
 from tbde.world import WorldConfig
 
 SIZE = 40  # the tiny maps of conftest.py
@@ -104,7 +105,9 @@ def test_each_robot_sees_only_its_own_knowledge(distances):
     env = make_env(n, comm=0.0, distances=distances)  # out of contact: teammates only as last heard
     obs, infos = env.reset(seed=0)
     rng = np.random.default_rng(0)
-    own = set(AGENT_OBS) | {"action_mask", "acting"} | ({"target_distance"} if distances else set())
+    own = {"local_map", "cell", "teammate_cell", "teammate_goal", "teammate_age", "decision_age",
+           "action_mask", "acting"} | ({"target_distance"} if distances else set())
+    state_names = {e.name for e in entries(readers=("critic",))}
     stale = 0
     while True:
         world = env.world
@@ -112,7 +115,7 @@ def test_each_robot_sees_only_its_own_knowledge(distances):
         cells = world.cells()
         for i, agent in enumerate(env.possible_agents):
             o = obs[agent]
-            assert set(o) == own and not set(o) & set(STATE_ENTRIES)  # no global map, no true cells
+            assert set(o) == own and not set(o) & state_names  # no global map, no true cells
             assert env.observation_space(agent).contains(o)
             for k in own - {"action_mask"}:
                 np.testing.assert_array_equal(o[k], arrays[k][i])

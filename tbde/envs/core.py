@@ -14,7 +14,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from tbde.envs.keys import METRIC_FLOAT_NAMES, METRIC_INT_NAMES
+from tbde.envs.keys import METRIC_FLOAT_NAMES, METRIC_INT_NAMES, METRIC_OVERLAP
 from tbde.envs.observation import observe
 from tbde.world.candidates import CandidateBuilder
 from tbde.world.cells import FREE
@@ -131,7 +131,7 @@ class ExplorationCore:
         if world.done:
             m = world.metrics()
             return m, {k: getattr(m, k) for k in METRIC_FLOAT_NAMES + METRIC_INT_NAMES}
-        return None, {**world.running_metrics(), "overlap": math.nan}  # overlap costs n map passes
+        return None, {**world.running_metrics(), METRIC_OVERLAP[-1]: math.nan}  # overlap costs n map passes
 
     # --------------------------------------------------------------- actions
     def goals(self, action, invalid: str = "raise", robots=None) -> tuple[dict[int, int], list[int]]:

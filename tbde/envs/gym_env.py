@@ -20,9 +20,9 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
+from tbde.envs import keys as K
 from tbde.envs.core import ExplorationCore, MapSource
-from tbde.envs.observation import AGE_CAP_S
-from tbde.world.cells import FREE
+from tbde.envs.schema import Entry, EnvOptions, Sizes, entries
 from tbde.world.config import WorldConfig
 from tbde.world.map_files import load_map
 from tbde.world.maps import random_map
@@ -31,21 +31,44 @@ from tbde.world.world import ExplorationWorld
 ENV_ID = "tbde/MultiRobotExploration-v0"
 
 
+def entry_box(entry: Entry, sizes: Sizes, shape: tuple[int, ...] | None = None, dtype=None) -> spaces.Box:
+    """The Gymnasium Box of one schema entry (``shape``: another shape of its trailing dimensions, e.g.
+    one robot's rows; ``dtype``: another dtype with the same bounds)."""
+    shape = entry.shape(sizes) if shape is None else shape
+    if entry.bounded:
+        low, high = entry.bounds(sizes, shape)
+    else:
+        low, high = -np.inf, np.inf
+    return spaces.Box(low, high, shape, dtype=entry.dtype if dtype is None else dtype)
+
+
+def gym_shape(entry: Entry, sizes: Sizes) -> tuple[int, ...]:
+    """Its shape in the Gymnasium Dict: a per-robot flag or scalar (n, 1) is (n,) there."""
+    shape = entry.shape(sizes)
+    return shape[:1] if entry.per_agent and shape[1:] == (1,) else shape
+
+
 # ---------------------------------------------------------------------------------------------- Gymnasium
 class MultiRobotExplorationEnv(gymnasium.Env):
     """Gymnasium env: one step = one decision step of the team.
 
-    Observation (a flat Dict of numpy arrays, n = n_robots, map H x W):
-    ``local_map`` uint8 (n, H, W) each robot's map (unknown 0 / obstacle 100 / free 200);
-    ``cell`` int64 (n, 2) each robot's cell; ``teammate_cell`` / ``teammate_goal`` int64 (n, n, 2)
-    what robot i last heard of robot j (-1: never heard / no goal); ``teammate_age`` float32 (n, n)
-    seconds since (capped at AGE_CAP_S = 1e4 for never); ``action_mask`` bool (n, H*W) True on
-    an acting robot's frontier target cells, and for a non-acting robot a single True at its own
-    cell (a placeholder); ``acting`` bool (n,); ``decision_age`` float32 (n,) seconds since each
-    robot chose its goal; the server's ``global_map`` uint8 (H, W), ``cells`` int64 (n, 2) and
-    ``goals`` int64 (n, 2). With ``distances=True`` also the planner's
-    path lengths in cells: ``target_distance`` float32 (n, H*W) from each acting robot to each of
-    its targets (0 elsewhere), and ``goal_distance`` float32 (n, 1) still to travel to each goal.
+    Observation: a flat Dict of numpy arrays named as the entries of `tbde.envs.schema` (generated
+    from it; n = n_robots, map H x W): ``local_map`` uint8 (n, H, W) each robot's map (unknown 0 /
+    obstacle 100 / free 200); ``cell`` int64 (n, 2) each robot's cell; ``teammate_cell`` /
+    ``teammate_goal`` int64 (n, n, 2) what robot i last heard of robot j (-1: never heard / no goal);
+    ``teammate_age`` float32 (n, n) seconds since (capped at AGE_CAP_S = 1e4 for never);
+    ``action_mask`` bool (n, H*W) True on an acting robot's frontier target cells, and for a
+    non-acting robot a single True at its own cell (a placeholder); ``acting`` bool (n,);
+    ``decision_age`` float32 (n,) seconds since each robot chose its goal; the server's
+    ``global_map`` uint8 (H, W), ``cells`` int64 (n, 2) and ``goals`` int64 (n, 2) (critic-only
+    entries: a policy must not read them). With ``distances=True`` also the planner's path lengths in
+    cells: ``target_distance`` float32 (n, H*W) from each acting robot to each of its targets (0
+    elsewhere), and ``goal_distance`` float32 (n, 1) still to travel to each goal. With
+    ``candidates=k`` the candidate tokens (``candidate_features`` float32 (n, k, F),
+    ``candidate_cells`` int64 (n, k), ``candidate_mask`` bool (n, k)) and with ``sectors=s`` the
+    direction sectors (``sector_cells`` int64 (n, s), ``sector_mask`` bool (n, s)): the inputs of the
+    shipped ``tbde_net`` and ``dme_drl`` policies (which decide in turn in the TorchRL env; here the
+    team decides at once).
 
     Action: MultiDiscrete([H*W] * n), one flat cell index per robot; non-acting robots' entries
     are ignored. An acting robot's cell outside its mask raises ValueError
@@ -60,6 +83,20 @@ class MultiRobotExplorationEnv(gymnasium.Env):
     (`load_map`); ``map_seed`` (a fixed `random_map(map_seed, size=map_size)`); none of them: a
     new `random_map(seed, size=map_size)` every episode, seed drawn from the env's generator.
     World settings: ``config`` (WorldConfig) and/or WorldConfig fields as keywords (they win).
+
+    Examples:
+        >>> env = MultiRobotExplorationEnv(map_seed=1, map_size=40, n_robots=2, sensor_range_m=1.5,
+        ...                                candidates=8, sectors=8)
+        >>> obs, info = env.reset(seed=0)
+        >>> obs["candidate_cells"].shape, obs["sector_mask"].shape, obs["acting"].shape
+        ((2, 8), (2, 8), (2,))
+        >>> env.observation_space.contains(obs)
+        True
+        >>> import numpy as np
+        >>> action = [np.flatnonzero(row)[0] for row in obs["action_mask"]]
+        >>> obs, reward, terminated, truncated, info = env.step(action)
+        >>> env.observation_space.contains(obs)
+        True
     """
 
     metadata = {"render_modes": []}
@@ -67,11 +104,12 @@ class MultiRobotExplorationEnv(gymnasium.Env):
     def __init__(self, maps: MapSource | None = None, config: WorldConfig | None = None, *,
                  map_seed: int | None = None, map_size: int = 222, map_file: str | None = None,
                  map_resolution: float | None = None, invalid_action: str = "raise",
-                 distances: bool = False, **world):
+                 distances: bool = False, candidates: int = 0, sectors: int = 0, **world):
         if sum(x is not None for x in (maps, map_seed, map_file)) > 1:
             raise ValueError("give at most one of maps, map_seed and map_file")
         if invalid_action not in ("raise", "nearest"):
             raise ValueError(f"invalid_action must be 'raise' or 'nearest', got {invalid_action!r}")
+        self.options = EnvOptions(distances, candidates, sectors)
         if config is not None and not isinstance(config, WorldConfig):
             config = WorldConfig.from_dict(dict(config))
         if world:
@@ -90,32 +128,16 @@ class MultiRobotExplorationEnv(gymnasium.Env):
             else:
                 maps = functools.partial(random_map, size=map_size, **_res(map_resolution))
         self.invalid_action = invalid_action
-        self.distances = bool(distances)
+        self.distances = self.options.distances
         self.core = ExplorationCore(maps, config)
         self.config = self.core.config
         n, h, w = self.core.n, self.core.h, self.core.w
         self.n_robots = n
-        hi = np.array([h - 1, w - 1], dtype=np.int64)
-        self.observation_space = spaces.Dict({
-            "local_map": spaces.Box(0, FREE, (n, h, w), dtype=np.uint8),
-            "cell": spaces.Box(0, np.broadcast_to(hi, (n, 2)).copy(), (n, 2), dtype=np.int64),
-            "teammate_cell": spaces.Box(-1, np.broadcast_to(hi, (n, n, 2)).copy(), (n, n, 2), dtype=np.int64),
-            "teammate_goal": spaces.Box(-1, np.broadcast_to(hi, (n, n, 2)).copy(), (n, n, 2), dtype=np.int64),
-            "teammate_age": spaces.Box(0.0, AGE_CAP_S, (n, n), dtype=np.float32),
-            "decision_age": spaces.Box(0.0, AGE_CAP_S, (n,), dtype=np.float32),
-            # bool Boxes, not MultiBinary: torchrl 0.15's GymEnv cannot convert a 2-D MultiBinary
-            # (it calls Binary(space.n) with the shape tuple), and a bool Box matches the data's dtype.
-            "action_mask": spaces.Box(0, 1, (n, h * w), dtype=np.bool_),
-            "acting": spaces.Box(0, 1, (n,), dtype=np.bool_),
-            "global_map": spaces.Box(0, FREE, (h, w), dtype=np.uint8),
-            "cells": spaces.Box(0, np.broadcast_to(hi, (n, 2)).copy(), (n, 2), dtype=np.int64),
-            "goals": spaces.Box(-1, np.broadcast_to(hi, (n, 2)).copy(), (n, 2), dtype=np.int64),
-            # a shortest path visits each cell at most once, each step <= sqrt(2) cells: < 2 H W
-            **({
-                "target_distance": spaces.Box(0.0, 2.0 * h * w, (n, h * w), dtype=np.float32),
-                "goal_distance": spaces.Box(0.0, 2.0 * h * w, (n, 1), dtype=np.float32),
-            } if self.distances else {}),
-        })
+        self.sizes = sizes = self.options.sizes(n, h, w)
+        # bool Boxes, not MultiBinary: torchrl 0.15's GymEnv cannot convert a 2-D MultiBinary
+        # (it calls Binary(space.n) with the shape tuple), and a bool Box matches the data's dtype.
+        self.observation_space = spaces.Dict({e.name: entry_box(e, sizes, gym_shape(e, sizes))
+                                              for e in entries(self.options.groups)})
         self.action_space = spaces.MultiDiscrete([h * w] * n)
 
     @property
@@ -124,17 +146,16 @@ class MultiRobotExplorationEnv(gymnasium.Env):
         return self.core.world
 
     def _obs(self) -> dict[str, np.ndarray]:
-        obs = self.core.observe(self.distances)
-        obs["acting"] = obs["acting"][:, 0]
-        obs["decision_age"] = obs["decision_age"][:, 0]
-        return obs
+        o = self.options
+        obs = self.core.observe(o.distances, o.candidates, sectors=o.sectors)
+        return {k: v.reshape(self.observation_space[k].shape) for k, v in obs.items()}
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         self.core.rng = self.np_random  # one Generator: gymnasium's, seeded by reset(seed=...)
         world = self.core.reset()
         obs = self._obs()
-        info = {"acting": obs["acting"].copy(), "coverage": world.coverage()}
+        info = {_ACTING: obs[_ACTING].copy(), _COVERAGE: world.coverage()}
         return obs, info
 
     def step(self, action):
@@ -142,13 +163,16 @@ class MultiRobotExplorationEnv(gymnasium.Env):
         obs = self._obs()
         world = self.core.world
         info = {
-            "reward_terms": dict(result.reward_terms), "elapsed_s": result.elapsed_s,
-            "decisions": result.decisions, "acting": obs["acting"].copy(), "coverage": world.coverage(),
+            K.REWARD_TERMS: dict(result.reward_terms), K.ELAPSED_S: result.elapsed_s,
+            _DECISIONS: result.decisions, _ACTING: obs[_ACTING].copy(), _COVERAGE: world.coverage(),
             "replaced": replaced,
         }
         if world.done:
-            info["metrics"] = world.metrics().summary()
+            info[K.METRICS] = world.metrics().summary()
         return obs, float(result.reward), bool(result.terminated), bool(result.truncated), info
+
+
+_ACTING, _COVERAGE, _DECISIONS = K.ACTING[-1], K.METRIC_COVERAGE[-1], K.METRIC_DECISIONS[-1]
 
 
 def _res(resolution: float | None) -> dict:

@@ -3,7 +3,8 @@
 The env writes them, the modules read and write them, the replay buffer packs them, the MADDPG
 loss takes them as defaults of its ``set_keys`` and the learned method builds its input with
 them (through `tbde.envs.observation`). Names of the flat observation arrays (Gymnasium,
-PettingZoo and `observe`) are the last element of the nested keys.
+PettingZoo and `observe`) are the last element of the nested keys. What each observation entry
+holds (dtype, shape, bounds, who may read it) is `tbde.envs.schema`.
 """
 
 from __future__ import annotations
@@ -13,14 +14,7 @@ OBSERVATION = "observation"
 STATE = "state"
 
 # ---------------------------------------------------------------- what one robot knows
-#: Per-robot observation entries, under ("agents", "observation").
-AGENT_OBS = ("local_map", "cell", "teammate_cell", "teammate_goal", "teammate_age", "decision_age")
-#: With ``distances=True``: the planner's path length from the robot to each of its targets.
-AGENT_OBS_DISTANCES = ("target_distance",)
-#: With ``candidates=k``: each robot's k nearest frontier targets as tokens (`tbde.world.candidates`).
-AGENT_OBS_CANDIDATES = ("candidate_features", "candidate_cells", "candidate_mask")
-#: With ``sectors=s``: each direction sector's nearest frontier target (DME-DRL; `tbde.world.sectors`).
-AGENT_OBS_SECTORS = ("sector_cells", "sector_mask")
+#: Per-robot observation entries, under ("agents", "observation") (`tbde.envs.schema` says what each holds).
 LOCAL_MAP = (AGENTS, OBSERVATION, "local_map")
 CELL = (AGENTS, OBSERVATION, "cell")
 TEAMMATE_CELL = (AGENTS, OBSERVATION, "teammate_cell")
@@ -28,18 +22,19 @@ TEAMMATE_GOAL = (AGENTS, OBSERVATION, "teammate_goal")
 TEAMMATE_AGE = (AGENTS, OBSERVATION, "teammate_age")
 #: Seconds since the robot last chose a goal (its own clock): the LSTM's elapsed-time input.
 DECISION_AGE = (AGENTS, OBSERVATION, "decision_age")
+#: With ``distances=True``: the planner's path length from the robot to each of its targets.
 TARGET_DISTANCE = (AGENTS, OBSERVATION, "target_distance")
+#: With ``candidates=k``: each robot's k nearest frontier targets as tokens (`tbde.world.candidates`).
 CANDIDATE_FEATURES = (AGENTS, OBSERVATION, "candidate_features")
 CANDIDATE_CELLS = (AGENTS, OBSERVATION, "candidate_cells")
 CANDIDATE_MASK = (AGENTS, OBSERVATION, "candidate_mask")
+#: With ``sectors=s``: each direction sector's nearest frontier target (DME-DRL; `tbde.world.sectors`).
 SECTOR_CELLS = (AGENTS, OBSERVATION, "sector_cells")
 SECTOR_MASK = (AGENTS, OBSERVATION, "sector_mask")
 ACTION_MASK = (AGENTS, "action_mask")
 ACTING = (AGENTS, "acting")
 
 # ---------------------------------------------------------------- the server's view (critics only)
-STATE_ENTRIES = ("global_map", "cells", "goals")
-STATE_DISTANCES = ("goal_distance",)
 GLOBAL_MAP = (STATE, "global_map")
 STATE_CELLS = (STATE, "cells")
 STATE_GOALS = (STATE, "goals")
@@ -52,13 +47,17 @@ EPISODE_REWARD = (AGENTS, "episode_reward")
 REWARD_TERMS = "reward_terms"
 #: The world's reward terms (`StepResult.reward_terms`), in this order everywhere.
 REWARD_TERM_NAMES = ("explore", "repeat", "time", "decision", "complete")
+REWARD_TERM_KEYS = tuple((REWARD_TERMS, k) for k in REWARD_TERM_NAMES)
 ELAPSED_S = "elapsed_s"
 METRICS = "metrics"
 #: Scalar episode metrics written into every step (running values; final ones at the end).
 METRIC_FLOAT_NAMES = ("time_s", "distance_m", "coverage", "overlap")
 METRIC_INT_NAMES = ("decisions",)
+METRIC_FLOAT_KEYS = tuple((METRICS, k) for k in METRIC_FLOAT_NAMES)
+METRIC_INT_KEYS = tuple((METRICS, k) for k in METRIC_INT_NAMES)
 #: Privileged for actors (the true coverage uses the ground truth): read by centralised critics only.
 METRIC_COVERAGE, METRIC_TIME_S = (METRICS, "coverage"), (METRICS, "time_s")
+METRIC_DECISIONS, METRIC_OVERLAP = (METRICS, "decisions"), (METRICS, "overlap")
 DONE, TERMINATED, TRUNCATED = "done", "terminated", "truncated"
 IS_INIT = "is_init"
 
@@ -88,12 +87,6 @@ SLICE_END = ("collector", "slice_end")
 SEGMENT_END = ("collector", "segment_end")
 #: The collector's trajectory counter (not stored: it restarts with each collector).
 TRAJ_IDS = ("collector", "traj_ids")
-
-
-def agent_obs_keys(distances: bool = False) -> tuple[tuple[str, str, str], ...]:
-    """The nested keys of a robot's observation entries."""
-    names = AGENT_OBS + (AGENT_OBS_DISTANCES if distances else ())
-    return tuple((AGENTS, OBSERVATION, k) for k in names)
 
 
 def next_key(key) -> tuple:

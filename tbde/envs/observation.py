@@ -9,31 +9,20 @@ from __future__ import annotations
 
 import numpy as np
 
-from tbde.envs.keys import (
-    ACTING,
-    ACTION_MASK,
-    AGENT_OBS,
-    AGENT_OBS_CANDIDATES,
-    AGENT_OBS_DISTANCES,
-    AGENT_OBS_SECTORS,
-    AGENTS,
-    OBSERVATION,
-    STATE,
-    STATE_DISTANCES,
-    STATE_ENTRIES,
-)
+from tbde.envs import keys as K
+from tbde.envs.schema import AGE_CAP_S, OBSERVED_GROUPS, entries
 from tbde.world.candidates import N_FEATURES, CandidateBuilder
+from tbde.world.queries import HEARD_AGE, HEARD_CELL, HEARD_GOAL, DecisionQueries
 from tbde.world.sectors import sector_targets
-from tbde.world.world import ExplorationWorld
 
-#: Seconds reported for a teammate never heard from (the world says inf; specs stay finite).
-AGE_CAP_S = 1.0e4
+__all__ = ["AGE_CAP_S", "observation_tensordict", "observe"]
 
 
-def observe(world: ExplorationWorld, distances: bool = False, candidates: int = 0,
+def observe(world: DecisionQueries, distances: bool = False, candidates: int = 0,
             builder: CandidateBuilder | None = None, fresh: dict[int, int] | None = None,
             token_robots=None, acting_robots=None, sectors: int = 0) -> dict[str, np.ndarray]:
-    """The env's observation arrays of `world` (key meanings: `tbde.envs.torchrl_env`); fresh copies.
+    """The env's observation arrays of `world` (an `ExplorationWorld` or any `DecisionQueries`), named
+    as the entries of `tbde.envs.schema` (their meanings: `tbde.envs.torchrl_env`); fresh copies.
 
     Shared by the envs and by learned methods that drive an `ExplorationWorld` directly.
     ``distances`` adds the planner's path lengths (cells): "target_distance" float32 (n, H*W), from
@@ -54,9 +43,9 @@ def observe(world: ExplorationWorld, distances: bool = False, candidates: int = 
     cells = world.cells()
     local = np.stack([world.local_map(i) for i in range(n)])
     mates = [world.teammates(i) for i in range(n)]
-    mate_cell = np.stack([m["cell"] for m in mates]).astype(np.int64)
-    mate_goal = np.stack([m["goal"] for m in mates]).astype(np.int64)
-    mate_age = np.minimum(np.stack([m["age_s"] for m in mates]), AGE_CAP_S).astype(np.float32)
+    mate_cell = np.stack([m[HEARD_CELL] for m in mates]).astype(np.int64)
+    mate_goal = np.stack([m[HEARD_GOAL] for m in mates]).astype(np.int64)
+    mate_age = np.minimum(np.stack([m[HEARD_AGE] for m in mates]), AGE_CAP_S).astype(np.float32)
     asking = world.asking if acting_robots is None else [i for i in acting_robots if i in world.asking]
     for j, goal in (fresh or {}).items():  # what teammates in contact just claimed, they told
         heard_now = mate_age[:, j] == 0.0
@@ -74,7 +63,14 @@ def observe(world: ExplorationWorld, distances: bool = False, candidates: int = 
                 dist[i, targets.cells] = targets.distances
         else:  # placeholder: a masked distribution never sees an all-False row
             mask[i, cells[i, 0] * w + cells[i, 1]] = True
-    extra = {}
+    out = {
+        K.LOCAL_MAP: local, K.CELL: cells.astype(np.int64), K.TEAMMATE_CELL: mate_cell,
+        K.TEAMMATE_GOAL: mate_goal, K.TEAMMATE_AGE: mate_age,
+        K.DECISION_AGE: np.minimum(world.decision_age_s(), AGE_CAP_S).astype(np.float32).reshape(n, 1),
+        K.ACTION_MASK: mask, K.ACTING: acting,
+        K.GLOBAL_MAP: np.array(world.global_map, dtype=np.uint8), K.STATE_CELLS: cells.astype(np.int64),
+        K.STATE_GOALS: _with_claims(world.goals().astype(np.int64), fresh, w),
+    }
     if candidates:
         builder = builder or CandidateBuilder()
         feats = np.zeros((n, candidates, N_FEATURES), dtype=np.float32)
@@ -83,7 +79,7 @@ def observe(world: ExplorationWorld, distances: bool = False, candidates: int = 
         for i in asking if token_robots is None else [i for i in token_robots if i in asking]:
             claimed = {j: g for j, g in (fresh or {}).items() if j != i}
             feats[i], cand[i], cmask[i] = builder.tokens(world.view(i), claimed, candidates)
-        extra.update(candidate_features=feats, candidate_cells=cand, candidate_mask=cmask)
+        out |= {K.CANDIDATE_FEATURES: feats, K.CANDIDATE_CELLS: cand, K.CANDIDATE_MASK: cmask}
     if sectors:
         sec_cells = np.full((n, sectors), -1, dtype=np.int64)
         sec_mask = np.zeros((n, sectors), dtype=bool)
@@ -91,17 +87,11 @@ def observe(world: ExplorationWorld, distances: bool = False, candidates: int = 
             targets = world.targets(i)
             sec_cells[i], sec_mask[i] = sector_targets(tuple(cells[i]), targets.cells, targets.distances, w,
                                                        sectors)
-        extra.update(sector_cells=sec_cells, sector_mask=sec_mask)
+        out |= {K.SECTOR_CELLS: sec_cells, K.SECTOR_MASK: sec_mask}
     if distances:
-        extra |= {"target_distance": dist,
-                 "goal_distance": world.remaining_path().astype(np.float32).reshape(n, 1)}
-    return {**extra,
-        "local_map": local, "cell": cells.astype(np.int64), "teammate_cell": mate_cell,
-        "teammate_goal": mate_goal, "teammate_age": mate_age, "action_mask": mask, "acting": acting,
-        "decision_age": np.minimum(world.decision_age_s(), AGE_CAP_S).astype(np.float32).reshape(n, 1),
-        "global_map": np.array(world.global_map, dtype=np.uint8), "cells": cells.astype(np.int64),
-        "goals": _with_claims(world.goals().astype(np.int64), fresh, w),
-    }
+        out |= {K.TARGET_DISTANCE: dist,
+                K.GOAL_DISTANCE: world.remaining_path().astype(np.float32).reshape(n, 1)}
+    return {key[-1]: value for key, value in out.items()}
 
 
 def _with_claims(goals: np.ndarray, fresh: dict[int, int] | None, w: int) -> np.ndarray:
@@ -112,28 +102,24 @@ def _with_claims(goals: np.ndarray, fresh: dict[int, int] | None, w: int) -> np.
 
 
 def observation_tensordict(arrays: dict[str, np.ndarray], device=None):
-    """The TensorDict of `observe`'s arrays: ("agents", "observation", ...), ("agents",
-    "action_mask"), ("agents", "acting") with batch (n,), and ("state", ...). Path lengths are
-    included when the arrays hold them (``observe(world, distances=True)``)."""
+    """The TensorDict of `observe`'s arrays under their schema keys: ("agents", "observation", ...),
+    ("agents", "action_mask"), ("agents", "acting") with batch (n,), and ("state", ...). The optional
+    groups are included when the arrays hold them (``observe(world, distances=True)``, ...)."""
     import torch
     from tensordict import TensorDict
 
-    o = {k: torch.from_numpy(v).to(device) if device is not None else torch.from_numpy(v)
-         for k, v in arrays.items()}
-    n = o["acting"].shape[0]
-    distances = "target_distance" in o
-    agent_obs = AGENT_OBS + (AGENT_OBS_DISTANCES if distances else ())
-    agent_obs += AGENT_OBS_CANDIDATES if "candidate_features" in o else ()
-    agent_obs += AGENT_OBS_SECTORS if "sector_cells" in o else ()
-    state = STATE_ENTRIES + (STATE_DISTANCES if distances else ())
-    return TensorDict(
-        {
-            AGENTS: TensorDict(
-                {OBSERVATION: TensorDict({k: o[k] for k in agent_obs}, batch_size=(n,)),
-                 ACTION_MASK[-1]: o["action_mask"], ACTING[-1]: o["acting"]},
-                batch_size=(n,),
-            ),
-            STATE: TensorDict({k: o[k] for k in state}),
-        },
-        device=device,
-    )
+    n = arrays[K.ACTING[-1]].shape[0]
+    tree: dict = {}
+    for entry in entries(OBSERVED_GROUPS):
+        if entry.name in arrays:
+            node = tree
+            for part in entry.key[:-1]:
+                node = node.setdefault(part, {})
+            value = torch.from_numpy(arrays[entry.name])
+            node[entry.name] = value.to(device) if device is not None else value
+
+    def nest(node: dict, agents: bool) -> TensorDict:
+        return TensorDict({k: nest(v, agents) if isinstance(v, dict) else v for k, v in node.items()},
+                          batch_size=(n,) if agents else ())
+
+    return TensorDict({group: nest(node, group == K.AGENTS) for group, node in tree.items()}, device=device)

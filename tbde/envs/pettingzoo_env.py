@@ -20,18 +20,16 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from tbde.envs.core import MapSource
-from tbde.envs.gym_env import MultiRobotExplorationEnv
+from tbde.envs.gym_env import MultiRobotExplorationEnv, entry_box
 from tbde.envs.keys import (
     ACTING,
     ACTION_MASK,
-    AGENT_OBS,
-    AGENT_OBS_DISTANCES,
+    ELAPSED_S,
     METRIC_FLOAT_NAMES,
     METRIC_INT_NAMES,
     REWARD_TERM_NAMES,
-    STATE_DISTANCES,
-    STATE_ENTRIES,
 )
+from tbde.envs.schema import entries
 from tbde.world.config import WorldConfig
 from tbde.world.world import ExplorationWorld
 
@@ -45,9 +43,11 @@ class MultiRobotExplorationParallelEnv(ParallelEnv):
     ``teammate_age`` float32 (n,) seconds since (capped at AGE_CAP_S); ``action_mask`` int8
     (H*W,) 1 on its frontier targets when acting, else a single 1 at its own cell (a placeholder;
     int8 because gymnasium's ``Discrete.sample(mask=...)`` requires it); ``acting`` bool (1,);
-    with ``distances=True`` also ``target_distance`` float32 (H*W,). ``state()`` (Dict,
+    ``decision_age`` float32 (1,); with ``distances=True`` also ``target_distance`` float32 (H*W,),
+    with ``candidates=k`` / ``sectors=s`` its candidate tokens / direction sectors. These are robot
+    i's rows of the actor entries of `tbde.envs.schema` (generated from it). ``state()`` (Dict,
     ``state_space``): the server's ``global_map`` uint8 (H, W), ``cells`` / ``goals`` int64 (n, 2),
-    with ``distances=True`` also ``goal_distance`` float32 (n, 1).
+    with ``distances=True`` also ``goal_distance`` float32 (n, 1): the schema's critic-only state.
 
     Action of each agent: Discrete(H*W), a flat cell index. Only acting agents' actions count:
     an acting agent's action is required, and a cell outside its mask raises a ValueError naming
@@ -64,6 +64,23 @@ class MultiRobotExplorationParallelEnv(ParallelEnv):
     Constructor: as `tbde.envs.gym_env.MultiRobotExplorationEnv` (map source, ``config`` and
     WorldConfig fields as keywords), which parses it. ``reset(seed=...)`` reseeds the Generator
     that draws the maps and starts: the same seed and actions give the same episode.
+
+    Examples:
+        >>> env = MultiRobotExplorationParallelEnv(map_seed=3, map_size=40, n_robots=2, sensor_range_m=1.5,
+        ...                                        comm_range_m=5.0, candidates=8)
+        >>> obs, infos = env.reset(seed=0)
+        >>> sorted(obs) == env.possible_agents == ["robot_0", "robot_1"]
+        True
+        >>> obs["robot_0"]["candidate_cells"].shape, obs["robot_0"]["local_map"].shape
+        ((8,), (40, 40))
+        >>> all(env.observation_space(a).contains(obs[a]) for a in env.agents)
+        True
+        >>> "global_map" in obs["robot_0"], env.state_space.contains(env.state())
+        (False, True)
+        >>> actions = {a: env.action_space(a).sample(mask=obs[a]["action_mask"]) for a in env.agents}
+        >>> obs, rewards, terminations, truncations, infos = env.step(actions)
+        >>> all(env.observation_space(a).contains(obs[a]) for a in env.agents)
+        True
     """
 
     metadata = {"name": "tbde_multi_robot_exploration_v0", "render_modes": []}
@@ -71,7 +88,7 @@ class MultiRobotExplorationParallelEnv(ParallelEnv):
     def __init__(self, maps: MapSource | None = None, config: WorldConfig | None = None, *,
                  map_seed: int | None = None, map_size: int = 222, map_file: str | None = None,
                  map_resolution: float | None = None, invalid_action: str = "raise",
-                 distances: bool = False, **world):
+                 distances: bool = False, candidates: int = 0, sectors: int = 0, **world):
         known = {f.name for f in dataclasses.fields(WorldConfig)}
         for key in world:
             if key not in known:
@@ -80,28 +97,26 @@ class MultiRobotExplorationParallelEnv(ParallelEnv):
         # The Gymnasium env checks the arguments, builds the core and the (joint) spaces once.
         gym = MultiRobotExplorationEnv(maps, config, map_seed=map_seed, map_size=map_size, map_file=map_file,
                                        map_resolution=map_resolution, invalid_action=invalid_action,
-                                       distances=distances, **world)
-        self.core, self.config = gym.core, gym.config
+                                       distances=distances, candidates=candidates, sectors=sectors, **world)
+        self.core, self.config, self.options = gym.core, gym.config, gym.options
         self.invalid_action, self.distances = gym.invalid_action, gym.distances
         self.render_mode = None
-        n, h, w = self.core.n, self.core.h, self.core.w
+        n, h, w, sizes = self.core.n, self.core.h, self.core.w, gym.sizes
         self.possible_agents = [f"robot_{i}" for i in range(n)]
         self.agents: list[str] = []
-        joint = gym.observation_space
-        own = AGENT_OBS + (AGENT_OBS_DISTANCES if self.distances else ())
+        groups = self.options.groups
+        own = entries(groups, readers=("actor",), per_agent=True)  # robot i's rows of what robots know
 
-        def agent_space() -> spaces.Dict:  # robot i's rows of the joint Boxes (the same for every i)
-            return spaces.Dict({
-                **{k: spaces.Box(joint[k].low[0], joint[k].high[0], dtype=joint[k].dtype) for k in own},
-                ACTION_MASK[-1]: spaces.Box(0, 1, (h * w,), dtype=np.int8),
-                ACTING[-1]: spaces.Box(0, 1, (1,), dtype=np.bool_),
-            })
+        def agent_space() -> spaces.Dict:  # the same for every robot (each seeded apart)
+            # the mask as int8: gymnasium's Discrete.sample(mask=...) requires it
+            return spaces.Dict({e.name: entry_box(e, sizes, e.shape(sizes)[1:],
+                                                  np.int8 if e.name == _MASK else None) for e in own})
 
         self.observation_spaces = {a: agent_space() for a in self.possible_agents}
         self.action_spaces = {a: spaces.Discrete(h * w) for a in self.possible_agents}
-        self.state_space = spaces.Dict(
-            {k: joint[k] for k in STATE_ENTRIES + (STATE_DISTANCES if self.distances else ())})
-        self._own = own
+        self.state_space = spaces.Dict({e.name: entry_box(e, sizes)
+                                        for e in entries(groups, readers=("critic",), per_agent=False)})
+        self._own = tuple(e.name for e in own)
         self._arrays: dict[str, np.ndarray] | None = None
 
     # ---------------------------------------------------------------- spaces (cached, per agent)
@@ -123,7 +138,7 @@ class MultiRobotExplorationParallelEnv(ParallelEnv):
             self.core.seed(seed)
         self.core.reset()
         self.agents = list(self.possible_agents)
-        self._arrays = self.core.observe(self.distances)
+        self._arrays = self._observe()
         return self._observations(), self._infos()
 
     def step(self, actions: Mapping):
@@ -152,12 +167,12 @@ class MultiRobotExplorationParallelEnv(ParallelEnv):
         try:
             goals, replaced = self.core.goals(flat, self.invalid_action)
         except ValueError as err:  # the core numbers robots; name the agent
-            mask = self._arrays[ACTION_MASK[-1]]
+            mask = self._arrays[_MASK]
             bad = [names[i] for i in world.asking
                    if not (flat[i].is_integer() and 0 <= flat[i] < mask.shape[1] and mask[i, int(flat[i])])]
             raise ValueError(f"{bad[0]}: {err}" if bad else str(err)) from None
         result = world.step(goals)
-        self._arrays = self.core.observe(self.distances)
+        self._arrays = self._observe()
         live = self.agents
         observations = self._observations()
         rewards = {a: float(result.reward) for a in live}
@@ -175,11 +190,13 @@ class MultiRobotExplorationParallelEnv(ParallelEnv):
         return {k: self._arrays[k].copy() for k in self.state_space.keys()}
 
     # ---------------------------------------------------------------- helpers
+    def _observe(self) -> dict[str, np.ndarray]:
+        o = self.options
+        return self.core.observe(o.distances, o.candidates, sectors=o.sectors)
+
     def _observations(self) -> dict[str, dict[str, np.ndarray]]:
         a = self._arrays
-        return {name: {**{k: a[k][i] for k in self._own},
-                       ACTION_MASK[-1]: a[ACTION_MASK[-1]][i].astype(np.int8),
-                       ACTING[-1]: a[ACTING[-1]][i]}
+        return {name: {k: a[k][i].astype(np.int8) if k == _MASK else a[k][i] for k in self._own}
                 for i, name in enumerate(self.possible_agents)}
 
     def _infos(self, result=None, replaced=()) -> dict[str, dict]:
@@ -187,10 +204,13 @@ class MultiRobotExplorationParallelEnv(ParallelEnv):
         # NaN, so infos compare equal across seeded runs (pettingzoo.test.parallel_seed_test).
         metrics = self.core.world.metrics()
         terms = result.reward_terms if result is not None else {}
-        team = {"elapsed_s": float(result.elapsed_s) if result is not None else 0.0,
+        team = {ELAPSED_S: float(result.elapsed_s) if result is not None else 0.0,
                 **{f"reward_{k}": float(terms.get(k, 0.0)) for k in REWARD_TERM_NAMES},
                 **{k: float(getattr(metrics, k)) for k in METRIC_FLOAT_NAMES},
                 **{k: int(getattr(metrics, k)) for k in METRIC_INT_NAMES}}
-        acting = self._arrays[ACTING[-1]][:, 0]
-        return {name: {"acting": bool(acting[i]), "replaced": i in replaced, **team}
+        acting = self._arrays[_ACTING][:, 0]
+        return {name: {_ACTING: bool(acting[i]), "replaced": i in replaced, **team}
                 for i, name in enumerate(self.possible_agents)}
+
+
+_MASK, _ACTING = ACTION_MASK[-1], ACTING[-1]

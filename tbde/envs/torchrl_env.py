@@ -5,7 +5,8 @@ One env step is one decision step of the world (`ExplorationWorld.step`): every 
 asks again or the episode ends. Batch size ``()``; the agent group ``"agents"`` has batch dim
 n = ``config.n_robots``. H x W is the map shape.
 
-Keys (compact: maps uint8, masks bool; ~0.25 MB per observation at 222 x 222 with 2 robots):
+Keys (compact: maps uint8, masks bool; ~0.25 MB per observation at 222 x 222 with 2 robots). The
+specs are generated from `tbde.envs.schema` (dtype, shape, bounds, actor or critic-only per entry):
 
 - ("agents", "observation", "local_map"): uint8 (n, H, W), Bounded 0..200. Each robot's map in
   the paper's encoding: unknown 0, obstacle 100, free 200.
@@ -24,10 +25,11 @@ Keys (compact: maps uint8, masks bool; ~0.25 MB per observation at 222 x 222 wit
 - ("state", "global_map") uint8 (H, W), ("state", "cells") / ("state", "goals") int64 (n, 2): the
   server's view, for centralized critics (goals -1 where none).
 - With ``distances=True`` (for models that take the planner's path lengths; see
-  `tbde.envs.core.observe`): ("agents", "observation", "target_distance") float32 (n, H*W), the
+  `tbde.envs.observation.observe`): ("agents", "observation", "target_distance") float32 (n, H*W), the
   shortest-path length in cells from each acting robot to each of its targets (0 elsewhere and
   for non-acting robots), and ("state", "goal_distance") float32 (n, 1), the path each robot still
-  has to travel to its goal (0: none).
+  has to travel to its goal (0: none); both Bounded 0..2 H W.
+- With ``candidates=k`` / ``sectors=s``: the candidate tokens and direction sectors (`tbde.envs.schema`).
 - ("agents", "action"): int64 (n,), Categorical(H*W, mask=...). A flat cell index r * W + c. The
   spec's mask is kept equal to ("agents", "action_mask") after every reset and step.
 - ("agents", "reward"): float32 (n, 1). The team reward, repeated per agent.
@@ -58,27 +60,44 @@ its seed) and then the world seed (start cells); ``env.set_seed(s)`` reseeds it.
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
-from torchrl.data import Bounded, Categorical, Composite, Unbounded
+from torchrl.data import Bounded, Categorical, Composite, TensorSpec, Unbounded
 from torchrl.envs import EnvBase
 
+from tbde.envs import keys as K
 from tbde.envs.core import ExplorationCore, MapSource
-from tbde.envs.keys import (
-    ACTION,
-    AGENTS,
-    METRIC_FLOAT_NAMES,
-    METRIC_INT_NAMES,
-    METRICS,
-    REWARD,
-    REWARD_TERM_NAMES,
-    REWARD_TERMS,
-)
-from tbde.envs.observation import AGE_CAP_S, observation_tensordict
-from tbde.world.candidates import N_FEATURES
-from tbde.world.cells import FREE
+from tbde.envs.observation import observation_tensordict
+from tbde.envs.schema import Entry, EnvOptions, Sizes, entries
 from tbde.world.config import WorldConfig
 from tbde.world.world import ExplorationWorld
+
+
+def entry_spec(entry: Entry, sizes: Sizes, device=None) -> TensorSpec:
+    """The TorchRL spec of one schema entry: bool -> Categorical(2), bounded -> Bounded, else Unbounded."""
+    shape = entry.shape(sizes)
+    dtype = torch.from_numpy(np.zeros(0, dtype=entry.dtype)).dtype
+    if entry.dtype is np.bool_:
+        return Categorical(2, shape=shape, dtype=torch.bool, device=device)
+    if not entry.bounded:
+        return Unbounded(shape=shape, dtype=dtype, device=device)
+    low, high = entry.bounds(sizes)
+    if isinstance(low, np.ndarray):
+        low, high = torch.from_numpy(low), torch.from_numpy(high)
+    return Bounded(low=low, high=high, shape=shape, dtype=dtype, device=device)
+
+
+def composite_spec(selected, sizes: Sizes, device=None) -> Composite:
+    """The Composite of the entries ``selected``; groups under "agents" have batch (n,)."""
+    spec = Composite({}, device=device)
+    for entry in selected:
+        for depth in range(1, len(entry.key)):
+            group = entry.key[:depth]
+            if group not in spec.keys(include_nested=True):
+                spec[group] = Composite({}, shape=(sizes.n,) if entry.per_agent else (), device=device)
+        spec[entry.key] = entry_spec(entry, sizes, device)
+    return spec
 
 
 class ExplorationEnv(EnvBase):
@@ -92,113 +111,62 @@ class ExplorationEnv(EnvBase):
     robot's k nearest frontier targets as tokens ("candidate_features", "candidate_cells",
     "candidate_mask"; `tbde.world.candidates`), for the candidate policy. `sectors=s`: also each
     acting robot's nearest target per direction sector ("sector_cells", "sector_mask";
-    `tbde.world.sectors`), for DME-DRL. `turns`: decisions in turn (module docstring).
+    `tbde.world.sectors`), for DME-DRL. `turns`: decisions in turn (module docstring). These four
+    are an `EnvOptions` (``env.options``): what a model declares it needs
+    (`tbde.modules.factory.env_options`); ``ExplorationEnv(maps, **asdict(options))`` builds its env.
 
     ``env.world`` is the current episode's ExplorationWorld; ``env.world.metrics()`` stays
     available after a done until the next reset.
+
+    Examples:
+        >>> from tbde.envs.keys import ACTING, LOCAL_MAP
+        >>> from tbde.world import WorldConfig, random_map
+        >>> env = ExplorationEnv(random_map(1, size=40), WorldConfig(n_robots=2, sensor_range_m=1.5),
+        ...                      seed=0, candidates=8)
+        >>> td = env.reset()
+        >>> td[LOCAL_MAP].shape, td[LOCAL_MAP].dtype
+        (torch.Size([2, 40, 40]), torch.uint8)
+        >>> bool(td[ACTING].any())
+        True
+        >>> env.observation_spec.is_in(td.select(*env.observation_spec.keys(True, True)))
+        True
+        >>> from tbde.envs.random_policy import MaskedRandomPolicy
+        >>> td = env.step(MaskedRandomPolicy(seed=0)(td))
+        >>> env.observation_spec.is_in(td["next"].select(*env.observation_spec.keys(True, True)))
+        True
     """
 
     def __init__(self, maps: MapSource, config: WorldConfig | None = None, seed: int | None = None,
                  device="cpu", distances: bool = False, candidates: int = 0, turns: bool = False,
                  sectors: int = 0):
         super().__init__(device=device, batch_size=torch.Size([]))
-        self.turns = bool(turns)
+        self.options = options = EnvOptions(distances, candidates, sectors, turns)
+        self.distances, self.candidates = options.distances, options.candidates
+        self.sectors, self.turns = options.sectors, options.turns
         self._round: dict[int, int] = {}  # turns: goals chosen so far in this decision round
         self._queue: list[int] = []  # turns: the asking robots still to decide, in order
         self.core = ExplorationCore(maps, config, seed)
-        self.distances = bool(distances)
-        if isinstance(candidates, bool) or not isinstance(candidates, int) or not 0 <= candidates <= 1024:
-            raise ValueError(f"candidates must be an integer in 0..1024 (0: none), got {candidates!r}")
-        self.candidates = candidates
-        if isinstance(sectors, bool) or not isinstance(sectors, int) or not 0 <= sectors <= 64:
-            raise ValueError(f"sectors must be an integer in 0..64 (0: none), got {sectors!r}")
-        self.sectors = sectors
         self.config = self.core.config
         self.n_agents = n = self.core.n
         h, w = self.core.h, self.core.w
         self.map_shape = (h, w)
+        self.sizes = sizes = options.sizes(n, h, w)
         dev = self.device
-        hi = torch.tensor([h - 1, w - 1], dtype=torch.int64)
-
-        def cells(shape, low):
-            return Bounded(low=torch.full(shape, low, dtype=torch.int64), high=hi.expand(shape).clone(),
-                           shape=shape, dtype=torch.int64, device=dev)
-
-        def flag(shape):
-            return Categorical(2, shape=shape, dtype=torch.bool, device=dev)
-
-        def scalar(dtype=torch.float32):
-            return Unbounded(shape=(1,), dtype=dtype, device=dev)
-
-        self.full_observation_spec = Composite(
-            {
-                AGENTS: Composite(
-                    {
-                        "observation": Composite(
-                            {
-                                "local_map": Bounded(0, FREE, shape=(n, h, w), dtype=torch.uint8, device=dev),
-                                "cell": cells((n, 2), 0),
-                                "teammate_cell": cells((n, n, 2), -1),
-                                "teammate_goal": cells((n, n, 2), -1),
-                                "teammate_age": Bounded(0.0, AGE_CAP_S, shape=(n, n), dtype=torch.float32,
-                                                        device=dev),
-                                "decision_age": Bounded(0.0, AGE_CAP_S, shape=(n, 1), dtype=torch.float32,
-                                                        device=dev),
-                            },
-                            shape=(n,), device=dev,
-                        ),
-                        "action_mask": flag((n, h * w)),
-                        "acting": flag((n, 1)),
-                    },
-                    shape=(n,), device=dev,
-                ),
-                "state": Composite(
-                    {
-                        "global_map": Bounded(0, FREE, shape=(h, w), dtype=torch.uint8, device=dev),
-                        "cells": cells((n, 2), 0),
-                        "goals": cells((n, 2), -1),
-                    },
-                    device=dev,
-                ),
-                REWARD_TERMS: Composite({k: scalar() for k in REWARD_TERM_NAMES}, device=dev),
-                "elapsed_s": scalar(),
-                METRICS: Composite(
-                    {**{k: scalar() for k in METRIC_FLOAT_NAMES},
-                     **{k: scalar(torch.int64) for k in METRIC_INT_NAMES}},
-                    device=dev,
-                ),
-            },
-            device=dev,
-        )
-        if self.distances:
-            agent_obs = self.full_observation_spec[AGENTS, "observation"]
-            agent_obs["target_distance"] = Unbounded(shape=(n, h * w), dtype=torch.float32, device=dev)
-            self.full_observation_spec["state", "goal_distance"] = Unbounded(
-                shape=(n, 1), dtype=torch.float32, device=dev)
-        if self.candidates:
-            k = self.candidates
-            agent_obs = self.full_observation_spec[AGENTS, "observation"]
-            agent_obs["candidate_features"] = Unbounded(shape=(n, k, N_FEATURES), dtype=torch.float32,
-                                                        device=dev)
-            agent_obs["candidate_cells"] = Bounded(-1, h * w - 1, shape=(n, k), dtype=torch.int64, device=dev)
-            agent_obs["candidate_mask"] = flag((n, k))
-        if self.sectors:
-            s = self.sectors
-            agent_obs = self.full_observation_spec[AGENTS, "observation"]
-            agent_obs["sector_cells"] = Bounded(-1, h * w - 1, shape=(n, s), dtype=torch.int64, device=dev)
-            agent_obs["sector_mask"] = flag((n, s))
+        self._metrics = entries(("metrics",))
+        self.full_observation_spec = composite_spec(entries(options.groups + ("metrics", "step")), sizes, dev)
+        action = Categorical(h * w, shape=(n,), dtype=torch.int64, device=dev)
         self.full_action_spec = Composite(
-            {AGENTS: Composite({"action": Categorical(h * w, shape=(n,), dtype=torch.int64, device=dev)},
-                               shape=(n,), device=dev)},
-            device=dev,
+            {K.AGENTS: Composite({K.ACTION[-1]: action}, shape=(n,), device=dev)}, device=dev,
         )
         self.full_reward_spec = Composite(
-            {AGENTS: Composite({"reward": Unbounded(shape=(n, 1), dtype=torch.float32, device=dev)},
-                               shape=(n,), device=dev)},
+            {K.AGENTS: Composite({K.REWARD[-1]: Unbounded(shape=(n, 1), dtype=torch.float32, device=dev)},
+                                 shape=(n,), device=dev)},
             device=dev,
         )
         self.full_done_spec = Composite(
-            {"done": flag((1,)), "terminated": flag((1,)), "truncated": flag((1,))}, device=dev,
+            {key: Categorical(2, shape=(1,), dtype=torch.bool, device=dev)
+             for key in (K.DONE, K.TERMINATED, K.TRUNCATED)},
+            device=dev,
         )
 
     # ------------------------------------------------------------------ API
@@ -222,26 +190,28 @@ class ExplorationEnv(EnvBase):
         else:
             arrays = self.core.observe(self.distances, self.candidates, sectors=self.sectors)
         td = observation_tensordict(arrays)
-        self.full_action_spec[ACTION].update_mask(td.get(("agents", "action_mask")))
+        self.full_action_spec[K.ACTION].update_mask(td.get(K.ACTION_MASK))
         _, metrics = self.core.metrics()
-        td[METRICS] = TensorDict({
-            **{k: torch.tensor([metrics[k]], dtype=torch.float32) for k in METRIC_FLOAT_NAMES},
-            **{k: torch.tensor([metrics[k]], dtype=torch.int64) for k in METRIC_INT_NAMES},
-        })
+        dtype = {e.key: self.full_observation_spec[e.key].dtype for e in self._metrics}
+        td[K.METRICS] = TensorDict({e.name: torch.tensor([metrics[e.name]], dtype=dtype[e.key])
+                                    for e in self._metrics})
         return td
+
+    def _quiet(self, td: TensorDict) -> TensorDictBase:
+        """``td`` with the step entries of a step in which the world did not move (reset, a turn)."""
+        td[K.REWARD_TERMS] = TensorDict({k: torch.zeros(1) for k in K.REWARD_TERM_NAMES})
+        td[K.ELAPSED_S] = torch.zeros(1)
+        false = torch.zeros(1, dtype=torch.bool)
+        td.update({K.DONE: false, K.TERMINATED: false.clone(), K.TRUNCATED: false.clone()})
+        return td.to(self.device) if self.device != torch.device("cpu") else td
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         self.core.reset()
         self._start_round()
-        td = self._observation()
-        td[REWARD_TERMS] = TensorDict({k: torch.zeros(1) for k in REWARD_TERM_NAMES})
-        td["elapsed_s"] = torch.zeros(1)
-        false = torch.zeros(1, dtype=torch.bool)
-        td.update({"done": false, "terminated": false.clone(), "truncated": false.clone()})
-        return td.to(self.device) if self.device != torch.device("cpu") else td
+        return self._quiet(self._observation())
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        action = tensordict.get(ACTION).detach().to("cpu").numpy()
+        action = tensordict.get(K.ACTION).detach().to("cpu").numpy()
         if not self.turns:
             result, _ = self.core.step(action)
         else:
@@ -256,27 +226,23 @@ class ExplorationEnv(EnvBase):
             self._start_round()
         td = self._observation()
         n = self.n_agents
-        td[REWARD] = torch.full((n, 1), result.reward, dtype=torch.float32)
-        td[REWARD_TERMS] = TensorDict(
-            {k: torch.tensor([result.reward_terms[k]], dtype=torch.float32) for k in REWARD_TERM_NAMES}
+        td[K.REWARD] = torch.full((n, 1), result.reward, dtype=torch.float32)
+        td[K.REWARD_TERMS] = TensorDict(
+            {k: torch.tensor([result.reward_terms[k]], dtype=torch.float32) for k in K.REWARD_TERM_NAMES}
         )
-        td["elapsed_s"] = torch.tensor([result.elapsed_s], dtype=torch.float32)
+        td[K.ELAPSED_S] = torch.tensor([result.elapsed_s], dtype=torch.float32)
         terminated, truncated = bool(result.terminated), bool(result.truncated)
         td.update({
-            "done": torch.tensor([terminated or truncated]),
-            "terminated": torch.tensor([terminated]),
-            "truncated": torch.tensor([truncated]),
+            K.DONE: torch.tensor([terminated or truncated]),
+            K.TERMINATED: torch.tensor([terminated]),
+            K.TRUNCATED: torch.tensor([truncated]),
         })
         return td.to(self.device) if self.device != torch.device("cpu") else td
 
     def _turn_step(self) -> TensorDictBase:
         td = self._observation()
-        td[REWARD] = torch.zeros((self.n_agents, 1), dtype=torch.float32)
-        td[REWARD_TERMS] = TensorDict({k: torch.zeros(1) for k in REWARD_TERM_NAMES})
-        td["elapsed_s"] = torch.zeros(1)
-        false = torch.zeros(1, dtype=torch.bool)
-        td.update({"done": false, "terminated": false.clone(), "truncated": false.clone()})
-        return td.to(self.device) if self.device != torch.device("cpu") else td
+        td[K.REWARD] = torch.zeros((self.n_agents, 1), dtype=torch.float32)
+        return self._quiet(td)
 
 
-__all__ = ["ExplorationEnv"]
+__all__ = ["ExplorationEnv", "composite_spec", "entry_spec"]

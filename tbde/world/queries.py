@@ -1,19 +1,72 @@
 """The read side of `ExplorationWorld`: what each robot knows, the server's view, and the metrics.
 
-A base class over the world's state arrays (set by `ExplorationWorld`); nothing here changes them.
+`DecisionQueries` is the read side as a contract: what a method (and the observation builder,
+`tbde.envs.observation.observe`) may ask about what each robot knows when goals are due.
+`WorldQueries` implements it over the world's state arrays (a base class of `ExplorationWorld`;
+nothing here changes them), `tbde.planner.snapshot.DecisionSnapshot` over state given from outside.
 """
 
 from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 from tbde.world import dynamics as dyn
 from tbde.world.cells import FREE
+from tbde.world.config import WorldConfig
 from tbde.world.frontiers import FrontierTargets
 from tbde.world.types import EpisodeMetrics, GoalError, RobotView
 
+#: The keys of `DecisionQueries.teammates`: last heard (row, col) cell and goal, and the age in seconds.
+HEARD_CELL, HEARD_GOAL, HEARD_AGE = "cell", "goal", "age_s"
+
+
+@runtime_checkable
+class DecisionQueries(Protocol):
+    """What a method may ask about the team when goals are due: each robot's own knowledge
+    (``view``, ``local_map``, ``targets``, ``teammates``, ``decision_age_s``), who is asking, and
+    the server's view (``global_map``, ``cells``, ``goals``, ``remaining_path``) that only the
+    centralised critics' observations read. ``n`` robots on ``h`` x ``w`` cells of ``resolution`` m."""
+
+    n: int
+    h: int
+    w: int
+    config: WorldConfig
+
+    @property
+    def done(self) -> bool: ...
+    @property
+    def asking(self) -> list[int]: ...
+    @property
+    def time_s(self) -> float: ...
+    @property
+    def resolution(self) -> float: ...
+    @property
+    def global_map(self) -> np.ndarray: ...
+    def targets(self, robot: int) -> FrontierTargets: ...
+    def view(self, robot: int) -> RobotView: ...
+    def local_map(self, robot: int) -> np.ndarray: ...
+    def cells(self) -> np.ndarray: ...
+    def goals(self) -> np.ndarray: ...
+    def teammates(self, robot: int) -> dict[str, np.ndarray]: ...
+    def decision_age_s(self) -> np.ndarray: ...
+    def remaining_path(self) -> np.ndarray: ...
+
+
+def robot_view(q: DecisionQueries, robot: int) -> RobotView:
+    """Everything an asking robot knows (see RobotView), from the public queries alone."""
+    targets = q.targets(robot)
+    heard = q.teammates(robot)
+    r, c = (int(v) for v in q.cells()[robot])
+    return RobotView(robot=robot, time_s=q.time_s, cell=(r, c), local_map=q.local_map(robot), targets=targets,
+                     teammate_cell=heard[HEARD_CELL], teammate_goal=heard[HEARD_GOAL],
+                     teammate_age_s=heard[HEARD_AGE], resolution=q.resolution, config=q.config)
+
 
 class WorldQueries:
+    """`DecisionQueries` (and the metrics) over `ExplorationWorld`'s state arrays."""
+
     # --------------------------------------------------------------- queries
     @property
     def done(self) -> bool:
@@ -34,14 +87,14 @@ class WorldQueries:
             raise GoalError(f"robot {robot} is not asking for a goal (asking: {self._asking})")
         return self._targets[robot]
 
+    @property
+    def resolution(self) -> float:
+        """Metres per cell."""
+        return self.grid.resolution
+
     def view(self, robot: int) -> RobotView:
         """Everything an asking robot knows (see RobotView)."""
-        targets = self.targets(robot)
-        heard = self.teammates(robot)
-        r, c = (int(v) for v in self.cells()[robot])
-        return RobotView(robot=robot, time_s=self.time_s, cell=(r, c), local_map=self.local_map(robot),
-                         targets=targets, teammate_cell=heard["cell"], teammate_goal=heard["goal"],
-                         teammate_age_s=heard["age_s"], resolution=self.grid.resolution, config=self.config)
+        return robot_view(self, robot)
 
     def local_map(self, robot: int) -> np.ndarray:
         """Robot's map in the paper's encoding (read-only view)."""
@@ -99,7 +152,7 @@ class WorldQueries:
         """
         cell, goal, age = dyn.heard_from(self._heard_cell, self._heard_goal, self._heard_tick, robot,
                                          self._tick, self.config.dt_s, self.w)
-        return {"cell": cell, "goal": goal, "age_s": age}
+        return {HEARD_CELL: cell, HEARD_GOAL: goal, HEARD_AGE: age}
 
     def decision_age_s(self) -> np.ndarray:
         """(n,) seconds since each robot last chose a goal (since the start before its first)."""
