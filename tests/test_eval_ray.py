@@ -16,7 +16,8 @@ import tbde.evaluation.sweep as sweep_mod
 from tbde.config import ConfigError, RayConfig
 from tbde.evaluation import Sweep, SweepError, folder_maps, random_maps, run_sweep
 from tbde.evaluation.config import check_launcher
-from tbde.evaluation.sweep import RESULT_COLUMNS, read_rows, run_task
+from tbde.evaluation.store import read_rows
+from tbde.evaluation.sweep import RESULT_COLUMNS, run_task
 
 
 @pytest.fixture(scope="module")
@@ -104,8 +105,10 @@ def test_the_cli_passes_the_launcher_on(tmp_path, ray_instance, monkeypatch):
         f"hydra.run.dir={tmp_path / 'hydra'}", "hydra.output_subdir=null",
     ])
     seen = []
-    real = sweep_mod.run_tasks
-    monkeypatch.setattr(sweep_mod, "run_tasks", lambda *a: seen.append(a[5:]) or real(*a))
+    import tbde.evaluation.resumable as resumable
+
+    real = resumable.run_tasks
+    monkeypatch.setattr(resumable, "run_tasks", lambda *a: seen.append(a[5:]) or real(*a))
     main()
     assert seen == [("ray", RayConfig())]
     assert len(read_rows(out / "results.csv", RESULT_COLUMNS)) == 1

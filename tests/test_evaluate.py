@@ -16,7 +16,8 @@ import tbde.evaluation.store as store
 import tbde.evaluation.sweep as sweep_mod
 from tbde.evaluation import Sweep, SweepError, folder_maps, random_maps, run_sweep, write_report
 from tbde.evaluation.report import ratio_rows, table_markdown
-from tbde.evaluation.sweep import CURVE_COLUMNS, RESULT_COLUMNS, read_rows, start_seed
+from tbde.evaluation.store import read_rows
+from tbde.evaluation.sweep import CURVE_COLUMNS, RESULT_COLUMNS, start_seed
 from tbde.world import ExplorationWorld, WorldConfig
 
 
@@ -365,7 +366,7 @@ def test_a_map_file_overwritten_is_refused_until_its_rows_are_deleted(tmp_path, 
     assert set(recorded) == {"room.png", "hall.png"}
     # its rows deleted, the map runs again and its new contents are recorded
     rows = [r for r in read_rows(out / "results.csv", RESULT_COLUMNS) if r["map_id"] != "room.png"]
-    sweep_mod.write_rows(out / "results.csv", RESULT_COLUMNS, rows, "w")
+    store.write_rows(out / "results.csv", RESULT_COLUMNS, rows, "w")
     run_sweep(small_sweep(methods=("nearest_frontier",), maps=folder_maps(maps), runs=1), out, progress=False)
     assert ran == ["room.png"]
     now = json.loads((out / "sweep.json").read_text())["inputs"]["maps"]
@@ -424,7 +425,7 @@ def test_a_corrupt_field_of_results_csv_names_the_file_line_and_column(tmp_path,
                                     ("run", "0.5", "an integer")):
         rows = read_rows(path, RESULT_COLUMNS)
         rows[1][column] = value
-        sweep_mod.write_rows(path, RESULT_COLUMNS, rows, "w")
+        store.write_rows(path, RESULT_COLUMNS, rows, "w")
         message = rf"{path}, line 3, column {column}: '{value}' is not {expected}"
         with pytest.raises(SweepError, match=message):
             run_sweep(sweep, tmp_path, progress=False)

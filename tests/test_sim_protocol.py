@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from tbde.evaluation.sweep import SweepError, random_maps, read_rows
+from tbde.evaluation.store import read_rows
+from tbde.evaluation.sweep import SweepError, random_maps
 from tbde.physics.protocol import COLUMNS, ENGINES, SimSweep, SimTask, run_sim_sweep, run_sim_task
 from tbde.physics.report import ratio_gap, table3_markdown
 from tbde.physics.sim_config import SimConfig

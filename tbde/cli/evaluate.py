@@ -18,7 +18,8 @@ from tbde.config import need
 from tbde.evaluation import Sweep, SweepError, folder_maps, random_maps, run_sweep, write_report
 from tbde.evaluation.config import EvalConfig
 from tbde.evaluation.report import check_baselines
-from tbde.evaluation.sweep import CURVE_COLUMNS, RESULT_COLUMNS, read_rows
+from tbde.evaluation.store import read_rows
+from tbde.evaluation.sweep import CURVE_COLUMNS, RESULT_COLUMNS
 from tbde.methods.config import method_params
 from tbde.methods.registry import learned_method
 

@@ -18,26 +18,15 @@ import json
 import math
 import os
 import pathlib
-import sys
 import time
 from dataclasses import asdict, dataclass, field
 from functools import lru_cache
 
 import numpy as np
-from tqdm import tqdm
 
 from tbde.config import RayConfig
-from tbde.evaluation.config import check_launcher
-from tbde.evaluation.launch import run_tasks
-from tbde.evaluation.store import (
-    Columns,
-    SweepError,
-    claim_folder,
-    input_digests,
-    read_rows,
-    resume_record,
-    write_rows,
-)
+from tbde.evaluation.resumable import Ledger, run_resumable
+from tbde.evaluation.store import Columns, SweepError
 from tbde.methods.episode import run_episode
 from tbde.world.config import WorldConfig
 from tbde.world.floor_plans import office_map
@@ -312,60 +301,34 @@ def _row_key(row: dict) -> tuple:
     return (row["method"], int(row["team_size"]), row["comm_range_m"], row["map_id"], int(row["run"]))
 
 
+class EvalLedger(Ledger):
+    """tbde-eval's folder: results.csv and curves.csv (a result implies its curve), sweep.json."""
+
+    command = "tbde-eval"
+    settings = "sweep.json"
+    files = (("results.csv", RESULT_COLUMNS), ("curves.csv", CURVE_COLUMNS))
+
+    def key(self, row: dict) -> tuple:
+        return _row_key(row)
+
+    def finished(self, rows: list[dict]) -> tuple[list[dict], list[dict]]:
+        kept = _first_per_key(rows)
+        return kept, kept
+
+    def appended(self, result: tuple[dict, list[dict]]) -> list[tuple[str, list[dict]]]:
+        row, curve = result
+        return [("curves.csv", curve), ("results.csv", [row])]  # the curve first: a result implies its curve
+
+    def postfix(self, result: tuple[dict, list[dict]]) -> dict:
+        return {"method": result[0]["method"], "n": result[0]["team_size"]}
+
+
 def run_sweep(sweep: Sweep, out: str | os.PathLike, workers: int = 1, progress: bool = True,
               launcher: str = "local", ray: RayConfig | None = None) -> list[dict]:
     """Run every task not yet in `out`/results.csv; returns all result rows (as text). One sweep at a time
     per folder (``out/.lock``). ``launcher``: ``"local"`` (``workers`` processes; 1: this one) or ``"ray"``
     (Ray tasks; ``ray``: the cluster's address or the local instance's CPUs)."""
-    out = pathlib.Path(out)
-    ray = ray if ray is not None else RayConfig()
-    check_launcher(launcher, ray)
-    out.mkdir(parents=True, exist_ok=True)
-    sweep.check()
-    with claim_folder(out):
-        return _run_locked(sweep, out, workers, progress, launcher, ray)
-
-
-def _run_locked(sweep: Sweep, out: pathlib.Path, workers: int, progress: bool, launcher: str,
-                ray: RayConfig) -> list[dict]:
-    results_path, curves_path = out / "results.csv", out / "curves.csv"
-    done_rows = _first_per_key(read_rows(results_path, RESULT_COLUMNS))
-    resume_record(out / "sweep.json", sweep.identity(),
-                  input_digests(sweep.maps, sweep.methods, sweep.method_params), done_rows, results_path)
-    done = {_row_key(r) for r in done_rows}
-    # Rewrite both files clean (atomically): drop a cut-short line and curves of episodes without a result.
-    write_rows(results_path, RESULT_COLUMNS, done_rows, "w")
-    write_rows(
-        curves_path,
-        CURVE_COLUMNS,
-        [r for r in read_rows(curves_path, CURVE_COLUMNS) if _row_key(r) in done],
-        "w",
-    )
-    todo = [t for t in sweep.tasks() if t.key not in done]
-    bar = episode_bar(len(sweep.tasks()), len(sweep.tasks()) - len(todo), progress)
-
-    def record(result: tuple[dict, list[dict]]) -> None:
-        row, curve = result
-        write_rows(curves_path, CURVE_COLUMNS, curve, "a")  # the curve first: a result implies its curve
-        write_rows(results_path, RESULT_COLUMNS, [row], "a")
-        bar.set_postfix(method=row["method"], n=row["team_size"], refresh=False)
-        bar.update()
-
-    try:
-        run_tasks(run_task, sweep, todo, workers, record, launcher, ray)
-    finally:
-        bar.close()
-    # Rows were appended as episodes finished; in the sweep's task order the files are the same whatever
-    # the launcher, the number of workers or the interruptions.
-    order = {t.key: i for i, t in enumerate(sweep.tasks())}
-
-    def place(r: dict) -> int:
-        return order.get(_row_key(r), len(order))  # rows of a larger earlier sweep stay, after these
-
-    rows = sorted(read_rows(results_path, RESULT_COLUMNS), key=place)
-    write_rows(results_path, RESULT_COLUMNS, rows, "w")
-    write_rows(curves_path, CURVE_COLUMNS, sorted(read_rows(curves_path, CURVE_COLUMNS), key=place), "w")
-    return rows
+    return run_resumable(EvalLedger(), sweep, out, run_task, workers, progress, launcher, ray)
 
 
 def _first_per_key(rows: list[dict]) -> list[dict]:
@@ -375,9 +338,3 @@ def _first_per_key(rows: list[dict]) -> list[dict]:
             seen.add(_row_key(r))
             kept.append(r)
     return kept
-
-
-def episode_bar(total: int, done: int, progress: bool) -> tqdm:
-    """The sweeps' progress bar: episodes done of ``total`` (resumed ones included), rate and ETA."""
-    return tqdm(total=total, initial=done, unit="ep", desc="episodes", file=sys.stderr, disable=not progress,
-                smoothing=0.05)

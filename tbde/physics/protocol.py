@@ -16,17 +16,18 @@ import time
 from dataclasses import asdict, dataclass, field
 
 from tbde.config import RayConfig
-from tbde.evaluation.store import Columns, input_digests, resume_record
-from tbde.evaluation.sweep import (
-    MapSource,
+from tbde.evaluation.launch import run_tasks
+from tbde.evaluation.resumable import episode_bar
+from tbde.evaluation.store import (
+    Columns,
     SweepError,
     claim_folder,
-    episode_bar,
+    input_digests,
     read_rows,
-    run_tasks,
-    start_seed,
+    resume_record,
     write_rows,
 )
+from tbde.evaluation.sweep import MapSource, start_seed
 from tbde.methods import make_method
 from tbde.methods.episode import run_episode
 from tbde.physics.harness import PhysicsEpisode
