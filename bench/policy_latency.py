@@ -25,7 +25,7 @@ import torch
 from tbde.envs.keys import ACTING, ACTION, LOGITS
 from tbde.methods import NearestFrontier, PolicyMethod, make_method
 from tbde.modules.config import ModelConfig
-from tbde.modules.factory import build_actor_critic, decides_in_turn
+from tbde.modules.factory import build_actor_critic
 from tbde.modules.inference import INFERENCE_MODES
 from tbde.world import ExplorationWorld, WorldConfig, random_map
 
@@ -48,8 +48,7 @@ class Recorder:
 
 def build(args, mode: str, paper_actor=None):
     if paper_actor is not None:
-        turns = decides_in_turn(ModelConfig())
-        return PolicyMethod.from_policy(paper_actor, args.robots, (222, 222), turns=turns, inference=mode)
+        return PolicyMethod.from_policy(paper_actor, args.robots, (222, 222), inference=mode)
     return make_method(args.method, checkpoint=args.checkpoint, inference=mode)
 
 

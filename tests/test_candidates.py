@@ -9,6 +9,7 @@ import torch
 
 from tbde.envs.keys import CANDIDATE_ACTION_MASK, CANDIDATE_CELLS, CANDIDATE_MASK
 from tbde.envs.observation import observation_tensordict, observe
+from tbde.envs.schema import EnvOptions
 from tbde.methods import NearestFrontier, PolicyMethod
 from tbde.methods.episode import run_episode
 from tbde.modules.candidates import make_candidate_actor_critic
@@ -82,7 +83,8 @@ def test_one_set_of_weights_runs_any_map_and_team(size, n, small_map):
 
     torch.manual_seed(0)
     actor, _ = make_candidate_actor_critic(d_model=16, n_heads=2, n_layers=1, grid=4, hidden=16)
-    method = PolicyMethod.from_policy(actor, 2, (64, 64), candidates=8)  # built for 2 robots on 64 x 64
+    # built for 2 robots on 64 x 64
+    method = PolicyMethod.from_policy(actor, 2, (64, 64), options=EnvOptions(candidates=8, turns=True))
     method.check_task(n, (size, size))
     world = ExplorationWorld(random_map(3, size=size), WorldConfig(n_robots=n, sensor_range_m=3.0,
                                                                    max_time_s=4.0))
@@ -147,7 +149,7 @@ def test_decisions_in_turn_see_the_claims_of_teammates_in_contact(small_map):
     fresh goals (only from teammates in contact), never goals chosen after it."""
     torch.manual_seed(0)
     actor, _ = make_candidate_actor_critic(d_model=16, n_heads=2, n_layers=1, grid=4, hidden=16)
-    method = PolicyMethod.from_policy(actor, 3, (120, 120), candidates=8)
+    method = PolicyMethod.from_policy(actor, 3, (120, 120), options=EnvOptions(candidates=8, turns=True))
     seen = []
     tokens = method._builder.tokens
 

@@ -23,12 +23,12 @@ from tensordict.nn import InteractionType, set_interaction_type
 from tbde.config import one_of
 from tbde.envs.keys import ACTING, ACTION, IS_INIT, LOGITS, RECURRENT_C, RECURRENT_H, next_key
 from tbde.envs.observation import observation_tensordict, observe
+from tbde.envs.schema import EnvOptions
 from tbde.methods.base import Method
 from tbde.modules.checkpoint import load_policy
-from tbde.modules.factory import decides_in_turn, env_candidates, model_config, runs_any_size
+from tbde.modules.factory import declared_env_options, env_options, model_config, runs_any_size
 from tbde.modules.inference import INFERENCE_MODES, inference_context, quantize_int8
 from tbde.modules.memory import find_lstm
-from tbde.modules.policy import policy_sectors, uses_distances
 from tbde.world.candidates import CandidateBuilder
 from tbde.world.world import ExplorationWorld
 
@@ -63,31 +63,35 @@ class PolicyMethod(Method):
                              f"{list(self.action_heads)}" + (" (use method dme_drl)" if head == "directions"
                                                               else ""))
         self._setup(policy, int(meta["n_agents"]), tuple(meta["map_shape"]), greedy, device,
-                    env_candidates(meta["model"]), decides_in_turn(meta["model"]), inference)
+                    env_options(meta["model"]), inference)
 
     @classmethod
     def from_policy(cls, policy, n_agents: int, map_shape: tuple[int, int], greedy: bool = True,
-                    device: str = "cpu", candidates: int = 0, turns: bool = True,
+                    device: str = "cpu", options: EnvOptions | None = None,
                     inference: str = "fast") -> PolicyMethod:
+        """``options``: what the policy reads and whether it decides in turn (default: what
+        `build_actor_critic` declared on it, ``declared_env_options(policy)``)."""
         one_of("method.inference", inference, INFERENCE_MODES)
+        options = declared_env_options(policy) if options is None else options
         self = cls.__new__(cls)
-        self._setup(policy, int(n_agents), tuple(map_shape), greedy, device, candidates, turns, inference)
+        self._setup(policy, int(n_agents), tuple(map_shape), greedy, device, options, inference)
         return self
 
     def _setup(self, policy, n_agents: int, map_shape: tuple[int, int], greedy: bool, device: str,
-               candidates: int, turns: bool, inference: str = "fast") -> None:
-        self.turns = bool(turns)
+               options: EnvOptions, inference: str = "fast") -> None:
+        self.options = options  # the model's one declaration of what it reads (tbde.envs.schema)
+        self.turns = options.turns
         self.inference = inference
         self.inference_policy = quantize_int8(policy) if inference == "int8" else policy  # the module run
         self.policy, self.n_agents, self.map_shape = policy, n_agents, map_shape
-        self.candidates = candidates  # the candidate policy's tokens per robot (0: the pixel head)
-        self.sectors = policy_sectors(policy)  # DME-DRL's direction sectors (0: none)
+        self.candidates = candidates = options.candidates  # the candidate policy's tokens (0: none)
+        self.sectors = options.sectors  # DME-DRL's direction sectors (0: none)
         self.any_size = runs_any_size(policy)  # one copy of the weights for any team and map
         self._builder = CandidateBuilder() if candidates else None
         self.greedy, self.device = bool(greedy), torch.device(device)
         lstm = find_lstm(policy)
         self.hidden = None if lstm is None else lstm.lstm.lstm.hidden_size
-        self.distances = uses_distances(policy)  # the planner's path lengths as inputs
+        self.distances = options.distances  # the planner's path lengths as inputs
         self._state = None
         self._first = True
 

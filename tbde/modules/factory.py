@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 from tbde.envs.keys import ACTION_MASK, CANDIDATE_ACTION_MASK, DIRECTION_ACTION_MASK
+from tbde.envs.schema import EnvOptions
 from tbde.modules.agents import AgentStack
 from tbde.modules.candidates import CandidatePolicyNet, make_candidate_actor_critic, make_candidate_value
 from tbde.modules.config import ModelConfig
@@ -28,8 +29,15 @@ def _encoder_kwargs(cfg: ModelConfig) -> dict:
 
 
 def build_actor_critic(cfg: ModelConfig | Mapping, map_shape: tuple[int, int], n_agents: int):
-    """(actor, critic) for a team of ``n_agents`` on ``map_shape`` maps, sized by ``cfg``."""
-    cfg = model_config(cfg)
+    """(actor, critic) for a team of ``n_agents`` on ``map_shape`` maps, sized by ``cfg``. The actor
+    carries the model's `env_options` (``declared_env_options(actor)``)."""
+    options = env_options(cfg)  # from the raw mapping: an old checkpoint's turns default differs
+    actor, critic = _build(model_config(cfg), map_shape, n_agents)
+    actor.env_options = options
+    return actor, critic
+
+
+def _build(cfg: ModelConfig, map_shape: tuple[int, int], n_agents: int):
     if cfg.action_head == "candidates":
         return make_candidate_actor_critic(cfg.d_model, cfg.n_heads, cfg.n_layers, cfg.grid,
                                            cfg.mlp_hidden[0])
@@ -75,10 +83,25 @@ def build_value(cfg: ModelConfig | Mapping):
     return make_candidate_value(cfg.d_model, cfg.n_heads, cfg.n_layers, cfg.grid, cfg.mlp_hidden[0])
 
 
-def env_candidates(cfg: ModelConfig | Mapping) -> int:
-    """How many candidate tokens per robot the env must emit for this model (0: none)."""
-    cfg = model_config(cfg)
-    return cfg.candidates if cfg.action_head == "candidates" else 0
+def env_options(cfg: ModelConfig | Mapping) -> EnvOptions:
+    """What the model needs from the env, declared once: its observation groups (the planner's path
+    lengths, candidate tokens, direction sectors) and whether its robots decide in turn. Every env and
+    learned method built for the model takes these (``ExplorationEnv(maps, **asdict(options))``)."""
+    m = model_config(cfg)
+    head = m.action_head
+    return EnvOptions(distances=m.distances and head != "candidates",  # the pointer head reads no path map
+                      candidates=m.candidates if head == "candidates" else 0,
+                      sectors=m.sectors if head == "directions" else 0,
+                      turns=decides_in_turn(cfg))
+
+
+def declared_env_options(actor) -> EnvOptions:
+    """The `env_options` that `build_actor_critic` recorded on ``actor``."""
+    options = getattr(actor, "env_options", None)
+    if not isinstance(options, EnvOptions):
+        raise ValueError(f"this actor ({type(actor).__name__}) declares no env options: build it with "
+                         "tbde.modules.factory.build_actor_critic, or pass options=EnvOptions(...)")
+    return options
 
 
 def runs_any_size(actor) -> bool:

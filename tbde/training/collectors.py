@@ -12,6 +12,7 @@ identically.
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import os
 
@@ -23,8 +24,8 @@ from torchrl.envs.transforms import Transform
 from tbde.config import RayConfig
 from tbde.envs.keys import EPISODE_REWARD, REWARD
 from tbde.envs.torchrl_env import ExplorationEnv
+from tbde.modules.factory import declared_env_options
 from tbde.modules.memory import find_lstm, primer
-from tbde.modules.policy import policy_sectors, uses_distances
 from tbde.training.config import CollectorConfig
 from tbde.world.config import WorldConfig
 from tbde.world.maps import GridMap
@@ -84,23 +85,19 @@ def unpack_state(packed) -> dict:
 
 class EnvFactory:
     """Picklable constructor of one worker's env: its seed and the transforms (`RunState`,
-    episode-start flags, the episode return and, for an LSTM policy, its recurrent-state primer)."""
+    episode-start flags, the episode return and, for an LSTM policy, its recurrent-state primer).
+    The env emits what the policy's model declared (`tbde.modules.factory.env_options`)."""
 
-    def __init__(self, maps: list[GridMap], world: WorldConfig, policy, n_agents: int, seed: int,
-                 candidates: int = 0, turns: bool = False):
+    def __init__(self, maps: list[GridMap], world: WorldConfig, policy, n_agents: int, seed: int):
         self.maps, self.world, self.seed = maps, world, seed
         self.owner_pid = os.getpid()
-        self.candidates = candidates  # the candidate policy's tokens per robot
-        self.turns = turns  # decisions in turn
-        self.distances = uses_distances(policy)  # the model's extra observation keys
-        self.sectors = policy_sectors(policy)
+        self.options = declared_env_options(policy)  # its observation groups and turns
         self.transforms = [InitTracker(), RewardSum(in_keys=[REWARD], out_keys=[EPISODE_REWARD])]
         if find_lstm(policy) is not None:
             self.transforms.append(primer(policy, n_agents))
 
     def __call__(self) -> TransformedEnv:
-        env = ExplorationEnv(self.maps, self.world, seed=self.seed, distances=self.distances,
-                             candidates=self.candidates, turns=self.turns, sectors=self.sectors)
+        env = ExplorationEnv(self.maps, self.world, seed=self.seed, **dataclasses.asdict(self.options))
         run_state = RunState({"torch_seed": self.seed}, self.owner_pid)
         return TransformedEnv(env, Compose(run_state, *[t.clone() for t in self.transforms]))
 

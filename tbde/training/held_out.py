@@ -20,9 +20,8 @@ class HeldOutEvaluation:
     """
 
     def __init__(self, maps: list[GridMap], world: WorldConfig, start_seed: int, n_agents: int,
-                 map_shape: tuple[int, int], device, candidates: int = 0, turns: bool = False):
+                 map_shape: tuple[int, int], device):
         self.maps, self.world, self.start_seed = maps, world, start_seed
-        self.candidates, self.turns = candidates, turns
         self.n_agents, self.map_shape, self.device = n_agents, map_shape, device
         self.nearest: list[EpisodeMetrics] | None = None
         self.random: list[EpisodeMetrics] | None = None
@@ -31,8 +30,7 @@ class HeldOutEvaluation:
         return run_episode(ExplorationWorld(self.maps[k], self.world), method, seed=self.start_seed + k)
 
     def evaluate(self, actor) -> dict:
-        method = PolicyMethod.from_policy(actor, self.n_agents, self.map_shape, device=str(self.device),
-                                          candidates=self.candidates, turns=self.turns)
+        method = PolicyMethod.from_policy(actor, self.n_agents, self.map_shape, device=str(self.device))
         if self.nearest is None:
             self.nearest = [self._episode(NearestFrontier(), k) for k in range(len(self.maps))]
         if self.random is None:

@@ -34,7 +34,7 @@ from omegaconf import OmegaConf
 from tbde.envs.keys import DONE, EPISODE_REWARD, METRICS, TERMINATED, next_key
 from tbde.evaluation.store import claim_folder
 from tbde.modules.checkpoint import check_compatible, load_checkpoint, save_checkpoint
-from tbde.modules.factory import action_mask_key, build_actor_critic, decides_in_turn, env_candidates
+from tbde.modules.factory import action_mask_key, build_actor_critic, env_options
 from tbde.training import checkpoints
 from tbde.training import collectors as coll
 from tbde.training.config import TrainConfig
@@ -90,8 +90,7 @@ class Trainer:
                            for k in range(cfg.train_maps.count)]
         eval_maps = [random_map(cfg.eval.map_seed + k, size=cfg.map_size) for k in range(cfg.eval.n_maps)]
         self.held_out = HeldOutEvaluation(eval_maps, cfg.env, cfg.eval.start_seed, self.n, self.map_shape,
-                                          self.device, candidates=env_candidates(cfg.model),
-                                          turns=decides_in_turn(cfg.model))
+                                          self.device)
         self.actor, self.critic = build_actor_critic(cfg.model, self.map_shape, self.n)
         self.actor.to(self.device)
         self.critic.to(self.device)
@@ -185,12 +184,9 @@ class Trainer:
             from tbde.training.ray_collector import RayRuntime
 
             self.ray = RayRuntime(self.cfg.ray)
-        m, seed = self.cfg.model, self.cfg.seed
-        factories = [
-            coll.EnvFactory(self.train_maps, self.cfg.env, self.actor, self.n, coll.worker_seed(seed, w),
-                            candidates=env_candidates(m), turns=decides_in_turn(m))
-            for w in range(c.workers)
-        ]
+        seed = self.cfg.seed
+        factories = [coll.EnvFactory(self.train_maps, self.cfg.env, self.actor, self.n,
+                                     coll.worker_seed(seed, w)) for w in range(c.workers)]
         collector = coll.make_collector(c, self.cfg.ray, factories, self.actor, self.device)
         if self.resume_rng is not None:  # as right after the checkpoint in the run it continues
             checkpoints.apply_rng(self.resume_rng)
@@ -206,11 +202,12 @@ class Trainer:
         ws = self.cfg.trainer.warm_start
         if not ws.episodes:
             return
-        dagger = DAggerWarmStart(self.train_maps, self.cfg.env, ws.teacher, env_candidates(self.cfg.model),
+        options = env_options(self.cfg.model)
+        dagger = DAggerWarmStart(self.train_maps, self.cfg.env, ws.teacher, options.candidates,
                                  ws.episodes, ws.beta_episodes, ws.updates_per_episode, ws.batch_size,
                                  ws.capacity, seed=self.cfg.seed, mask_key=action_mask_key(self.cfg.model),
                                  team_sizes=ws.team_sizes, progress=self.cfg.progress,
-                                 turns=decides_in_turn(self.cfg.model))
+                                 turns=options.turns)
         self.warm_start_report = dagger.run(self.actor, self.opt_actor, out_of_time=self.clock.spent)
         self.learner.after_warm_start()
 

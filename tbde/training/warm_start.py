@@ -20,6 +20,7 @@ from tensordict.nn import InteractionType, set_interaction_type
 
 from tbde.envs.keys import ACTING, ACTION_MASK, LOGITS
 from tbde.envs.observation import observation_tensordict, observe
+from tbde.envs.schema import EnvOptions
 from tbde.methods import PolicyMethod, make_method
 from tbde.world.candidates import CandidateBuilder
 from tbde.world.config import WorldConfig
@@ -75,8 +76,8 @@ class DAggerWarmStart:
         world.reset(seed=self.seed * 100_003 + k)
         teacher = make_method(self.teacher_name)
         teacher.reset(world.n)
-        learner = PolicyMethod.from_policy(actor, world.n, (world.h, world.w), candidates=self.candidates,
-                                           turns=self.turns)
+        learner = PolicyMethod.from_policy(actor, world.n, (world.h, world.w),
+                                           options=EnvOptions(candidates=self.candidates, turns=self.turns))
         learner.reset(world.n)
         agree = []
         while not world.done:
