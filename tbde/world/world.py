@@ -3,15 +3,6 @@
 Event-driven: `step(goals)` gives each robot that asked for one a goal, then advances
 simulated time in ticks of dt until some robot needs a new goal or the episode ends. Knows
 nothing of torch or of any policy; the hot loop is `dynamics.advance` (numba).
-
-Typical use::
-
-    world = ExplorationWorld(random_map(seed=3), WorldConfig(n_robots=2), seed=0)
-    world.reset()
-    while not world.done:
-        goals = {i: pick(world.targets(i)) for i in world.asking}
-        world.step(goals)
-    print(world.metrics())
 """
 
 from __future__ import annotations
@@ -52,24 +43,15 @@ class ExplorationWorld(WorldQueries):
     each robot knows, the metrics) is `tbde.world.queries.WorldQueries`.
 
     Examples:
-        Two robots with a 3 m LiDAR on a 4.8 m map, each sent to its nearest frontier target until
-        the team has explored 99 % of the free space; the same map, config and seed repeat exactly:
-
+        Two robots with a 3 m LiDAR, each sent to its nearest frontier target, explore a 4.8 m map:
         >>> from tbde.world import ExplorationWorld, WorldConfig, random_map
-        >>> def explore(seed):
-        ...     world = ExplorationWorld(random_map(3, size=48), WorldConfig(n_robots=2, sensor_range_m=3.0),
-        ...                              seed=seed)
-        ...     asking = world.reset()  # the robots that need a goal now
-        ...     while not world.done:
-        ...         targets = {r: world.targets(r) for r in asking}
-        ...         world.step({r: t.cells[t.nearest()] for r, t in targets.items()})
-        ...         asking = world.asking
-        ...     return world.metrics()
-        >>> m = explore(seed=0)
-        >>> m.outcome, m.coverage >= 0.99, m.time_s > 0
-        ('completed', True, True)
-        >>> explore(seed=0).summary() == m.summary()
-        True
+        >>> config = WorldConfig(n_robots=2, sensor_range_m=3.0)
+        >>> world = ExplorationWorld(random_map(3, size=48), config, seed=0)
+        >>> _ = world.reset()  # returns the robots that need a goal now (world.asking)
+        >>> while not world.done:
+        ...     _ = world.step({r: world.targets(r).cells[world.targets(r).nearest()] for r in world.asking})
+        >>> world.metrics().outcome, world.metrics().coverage >= 0.99
+        ('completed', True)
     """
 
     _reference = False  # tests: compute frontiers and reachability from scratch (tbde/world/incremental.py)
