@@ -13,8 +13,9 @@ import time
 
 import numpy as np
 
+from tbde.physics.deploy import physics_planner
 from tbde.physics.harness import PhysicsEpisode
-from tbde.physics.sim_config import SimConfig, physics_planner
+from tbde.physics.sim_config import SimConfig
 from tbde.world import ExplorationWorld, WorldConfig, random_map
 from tbde.world.floor_plans import office_map
 

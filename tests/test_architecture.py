@@ -9,10 +9,10 @@ import pathlib
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1] / "tbde"
-#: config (tbde/config.py, shared validation) -> world -> envs -> modules -> objectives -> methods
-#: -> training / evaluation / planner -> physics -> cli
-LAYERS = {"config": -1, "world": 0, "envs": 1, "modules": 2, "objectives": 3, "methods": 4, "training": 5,
-          "evaluation": 5, "planner": 5, "physics": 6, "cli": 7}
+#: config (tbde/config.py, shared validation) -> world -> envs -> modules -> objectives -> methods -> planner
+#: -> physics (the MuJoCo engine) -> training / evaluation (tbde-eval's and tbde-sim's experiments) -> cli
+LAYERS = {"config": -1, "world": 0, "envs": 1, "modules": 2, "objectives": 3, "methods": 4, "planner": 5,
+          "physics": 6, "training": 7, "evaluation": 7, "cli": 8}
 
 
 def _modules():

@@ -116,7 +116,7 @@ def test_the_cli_passes_the_launcher_on(tmp_path, ray_instance, monkeypatch):
 
 @pytest.mark.slow
 def test_tbde_sim_runs_on_ray_too(tmp_path, ray_instance):
-    from tbde.physics.protocol import COLUMNS, SimSweep, run_sim_sweep
+    from tbde.evaluation.sim_protocol import COLUMNS, SimSweep, run_sim_sweep
     from tbde.physics.sim_config import SimConfig
 
     sweep = SimSweep(methods=("nearest_frontier",), team_sizes=(2,), maps=random_maps(2, 11, 64), runs=1,

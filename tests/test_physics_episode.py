@@ -16,8 +16,10 @@ import pytest
 from tbde.config import ConfigError
 from tbde.physics.config import RobotConfig
 from tbde.physics.control import ControlConfig, PurePursuit, wheel_speeds
+from tbde.physics.deploy import physics_planner
 from tbde.physics.harness import PhysicsEpisode
-from tbde.physics.sim_config import OUTCOMES, SimConfig, physics_planner
+from tbde.physics.metrics import OUTCOMES
+from tbde.physics.sim_config import SimConfig
 from tbde.planner import ExplorationPlanner, OccupancyGrid, TeamMessages
 from tbde.world import ExplorationWorld, GridMap, WorldConfig, random_map
 from tbde.world.cells import FREE, OBSTACLE, UNKNOWN

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import pytest
 
+from tbde.evaluation.sim_protocol import COLUMNS, ENGINES, SimSweep, SimTask, run_sim_sweep, run_sim_task
+from tbde.evaluation.sim_report import ratio_gap, table3_markdown
 from tbde.evaluation.store import read_rows
 from tbde.evaluation.sweep import SweepError, random_maps
-from tbde.physics.protocol import COLUMNS, ENGINES, SimSweep, SimTask, run_sim_sweep, run_sim_task
-from tbde.physics.report import ratio_gap, table3_markdown
 from tbde.physics.sim_config import SimConfig
 
 
@@ -94,10 +94,11 @@ def _in_reverse(fn, sweep, tasks, workers, record, launcher="local", ray=None):
 def test_sim_results_are_in_task_order_and_sim_json_is_written_atomically(tmp_path, monkeypatch):
     import os
 
-    import tbde.physics.protocol as protocol
+    import tbde.evaluation.resumable as resumable
+    import tbde.evaluation.sim_protocol as protocol
 
     monkeypatch.setattr(protocol, "run_sim_task", _fake_task)
-    monkeypatch.setattr(protocol, "run_tasks", _in_reverse)
+    monkeypatch.setattr(resumable, "run_tasks", _in_reverse)
     sweep = _sweep(runs=2)
     rows = run_sim_sweep(sweep, tmp_path / "a", progress=False)
     expected = [(t.method, str(t.team_size), t.map_id, str(t.run), e) for t in sweep.tasks() for e in ENGINES]
@@ -116,8 +117,8 @@ def test_sim_results_are_in_task_order_and_sim_json_is_written_atomically(tmp_pa
 
 
 def test_a_changed_map_or_corrupt_file_of_a_sim_sweep_is_refused(tmp_path, monkeypatch):
+    import tbde.evaluation.sim_protocol as protocol
     import tbde.evaluation.sweep as sweep_mod
-    import tbde.physics.protocol as protocol
 
     monkeypatch.setattr(protocol, "run_sim_task", _fake_task)
     sweep = _sweep()
@@ -144,7 +145,7 @@ def test_a_changed_map_or_corrupt_file_of_a_sim_sweep_is_refused(tmp_path, monke
 def test_sim_defaults_follow_the_users_methods_and_teams():
     """tbde-sim team_sizes=[2] failed: the video's team defaulted to 3; methods without tbde_net, the same."""
     from tbde.config import ConfigError
-    from tbde.physics.run_config import SimRunConfig
+    from tbde.evaluation.sim_run_config import SimRunConfig
 
     default = SimRunConfig()
     assert (default.baseline, default.video_method, default.video_team_size) == \

@@ -13,10 +13,10 @@ from hydra.core.config_store import ConfigStore
 
 from tbde.config import ConfigError
 from tbde.evaluation.config import EvalConfig, ExploreConfig, ProtocolConfig
+from tbde.evaluation.sim_run_config import SimRunConfig
 from tbde.methods.config import METHODS, method_schema
 from tbde.modules.config import ModelConfig
 from tbde.objectives.config import AlgoConfig, MADDPGConfig, PPOConfig
-from tbde.physics.run_config import SimRunConfig
 from tbde.training.config import CollectorConfig, LoggerConfig, TrainConfig, TrainerConfig
 from tbde.world.config import WorldConfig
 

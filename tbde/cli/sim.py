@@ -14,12 +14,12 @@ from omegaconf import DictConfig, OmegaConf
 from tbde.cli.command import interrupted, owned_folder, refuse, sweep_folder, sweep_workers
 from tbde.cli.configs import CONFIG_DIR
 from tbde.config import need
+from tbde.evaluation.sim_protocol import COLUMNS, SimSweep, run_sim_sweep
+from tbde.evaluation.sim_report import episode_video, figure10, table3_markdown
+from tbde.evaluation.sim_run_config import SimRunConfig
 from tbde.evaluation.store import read_rows, write_text
 from tbde.evaluation.sweep import SweepError, folder_maps, office_maps, random_maps
 from tbde.evaluation.video import check_video_path
-from tbde.physics.protocol import COLUMNS, SimSweep, run_sim_sweep
-from tbde.physics.report import episode_video, figure10, table3_markdown
-from tbde.physics.run_config import SimRunConfig
 
 COMMAND = "tbde-sim"
 

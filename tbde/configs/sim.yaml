@@ -1,5 +1,5 @@
 # tbde-sim: the learned planner in a physics simulator (paper section 6.2, Table 3, Figure 10).
-# Schema: tbde.physics.sim_config.SimRunConfig (the physics: sim.physics.robot / lidar / mapping, sim.control).
+# Schema: tbde.evaluation.sim_run_config.SimRunConfig (the physics: sim.physics.robot / lidar / mapping, sim.control).
 #   tbde-sim                                   offices, teams 2,3,4, NF vs TBDE-Net vs NBV, 10 maps (~5 min)
 #   tbde-sim maps=/path/to/floorplans          every image / ROS yaml in a folder
 #   tbde-sim maps=random n_maps=20 runs=2      the paper's random maps

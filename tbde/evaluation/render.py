@@ -8,11 +8,8 @@ import cv2
 import numpy as np
 
 from tbde.world.cells import FREE, OBSTACLE
+from tbde.world.palette import ROBOT_COLOURS
 from tbde.world.world import ExplorationWorld
-
-# BGR colours, one per robot (up to 8), chosen to stay apart on white and grey.
-ROBOT_COLOURS = [(200, 80, 0), (0, 90, 230), (40, 160, 40), (160, 40, 160),
-                 (0, 170, 200), (120, 90, 40), (90, 0, 190), (200, 150, 0)]
 
 
 def map_image(world: ExplorationWorld, known: np.ndarray | None = None) -> np.ndarray:

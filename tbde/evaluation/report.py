@@ -10,6 +10,8 @@ from collections import defaultdict
 
 import numpy as np
 
+from tbde.evaluation.plotting import pyplot, save_figure
+
 # Table 2 of the paper: (team size, method) -> (time s, distance m). Its range is not stated. The classical
 # methods are keyed by our name for the same algorithm and sit beside our rows. The paper's learned models
 # are rows of their own (PAPER_LEARNED): our tbde_net and dme_drl run other networks (the checkpoint each
@@ -181,26 +183,9 @@ def table_markdown(rows: list[dict], baselines=(BASELINE,)) -> str:
     return "\n".join(lines)
 
 
-def _pyplot():
-    """matplotlib's pyplot on the file-only Agg backend (no display needed)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _save(plt, fig, path) -> pathlib.Path:
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return pathlib.Path(path)
-
-
 def figure7(rows: list[dict], path) -> pathlib.Path:
     """Mean time and distance to complete, per method and team size, one column per range."""
-    plt = _pyplot()
+    plt = pyplot()
     methods = list(dict.fromkeys(r["method"] for r in rows))
     comms = sorted({r["comm_range_m"] for r in rows}, key=lambda c: float(c))
     teams = sorted({int(r["team_size"]) for r in rows})
@@ -238,12 +223,12 @@ def figure7(rows: list[dict], path) -> pathlib.Path:
             ax.grid(axis="y", alpha=0.3)
     axes[0, 0].legend(fontsize=8)
     fig.suptitle("Time and total distance to complete the exploration (mean, 95 % CI)")
-    return _save(plt, fig, path)
+    return save_figure(plt, fig, path)
 
 
 def figure8(rows: list[dict], curves: list[dict], path) -> pathlib.Path:
     """Mean explored fraction vs time per team size (one panel each), per method and range."""
-    plt = _pyplot()
+    plt = pyplot()
     methods = list(dict.fromkeys(r["method"] for r in rows))
     teams = sorted({int(r["team_size"]) for r in rows})
     comms = sorted({r["comm_range_m"] for r in rows}, key=lambda c: float(c))
@@ -283,7 +268,7 @@ def figure8(rows: list[dict], curves: list[dict], path) -> pathlib.Path:
         ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=7)
     fig.suptitle("Exploration progress over time")
-    return _save(plt, fig, path)
+    return save_figure(plt, fig, path)
 
 
 def check_baselines(baselines, methods) -> tuple[str, ...]:

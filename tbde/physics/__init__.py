@@ -1,9 +1,11 @@
-"""The physics harness (issue 13, paper section 6.2): the exploration team in MuJoCo.
+"""The physics engine (issue 13, paper section 6.2): the exploration team in MuJoCo.
 
 `build_scene` compiles a map into static wall boxes plus differential-drive robots; `Lidar` casts their
 scans with `mujoco.mj_multiRay`; `LogOddsMap` turns scans into occupancy maps that `merge` shares;
 `tbde.physics.control` drives the robots along their paths; `tbde.physics.harness.PhysicsEpisode` runs an
-episode with any method through the planner API; `tbde.physics.protocol` is tbde-sim's Table 3 sweep.
+episode (`sim_config.SimConfig` in, `metrics.PhysicsMetrics` out) with any method through the planner API
+(`deploy.physics_planner`); `tbde.physics.render` draws it. tbde-sim's Table 3 experiment lives beside
+tbde-eval's: `tbde.evaluation.sim_protocol`, `sim_run_config` and `sim_report`.
 """
 
 from tbde.physics.config import LidarConfig, MappingConfig, PhysicsConfig, RobotConfig

@@ -21,8 +21,9 @@ from tbde.config import need
 from tbde.physics.control import PurePursuit, StuckMonitor, wheel_speeds, wrap
 from tbde.physics.lidar import Lidar
 from tbde.physics.mapping import LogOddsMap, merge
+from tbde.physics.metrics import PhysicsMetrics
 from tbde.physics.scene import build_scene, cell_to_xy, place_robots, xy_to_cell
-from tbde.physics.sim_config import PhysicsMetrics, SimConfig
+from tbde.physics.sim_config import SimConfig
 from tbde.planner import ExplorationPlanner, OccupancyGrid, TeamMessages
 from tbde.world.cells import FREE, OBSTACLE, UNKNOWN
 from tbde.world.frontiers import goal_is_live
@@ -410,10 +411,9 @@ class PhysicsEpisode:
                 self._check_goals()
             merge_now = step % every["comm"] == 0
             self._communicate(merge_maps=merge_now)
-            if merge_now:
-                if self.coverage() >= cfg.completion_coverage:
-                    outcome = "completed"
-                    break
+            if merge_now and self.coverage() >= cfg.completion_coverage:
+                outcome = "completed"
+                break
             if on_frame is not None and step % every["frame"] == 0:
                 on_frame(self)
         if on_frame is not None:

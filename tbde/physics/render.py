@@ -8,8 +8,8 @@ import math
 import cv2
 import numpy as np
 
-from tbde.evaluation.render import ROBOT_COLOURS
 from tbde.physics.harness import PhysicsEpisode
+from tbde.world.palette import ROBOT_COLOURS
 
 
 def _px(episode: PhysicsEpisode, xy, scale: int) -> tuple[int, int]:

@@ -1,4 +1,5 @@
-"""A physics episode's settings (`SimConfig`), its measures (`PhysicsMetrics`) and the planner it deploys."""
+"""A physics episode's settings (`SimConfig`): the engine and robot, the controller, the team's communication
+and the episode's rules (its measures: `tbde.physics.metrics`; its planner: `tbde.physics.deploy`)."""
 
 from __future__ import annotations
 
@@ -8,10 +9,7 @@ from dataclasses import dataclass, field, fields
 from tbde.config import need
 from tbde.physics.config import PhysicsConfig
 from tbde.physics.control import ControlConfig
-from tbde.planner import ExplorationPlanner
 from tbde.world.config import PAPER_AREA_M2, PAPER_TIME_CAP_S
-
-OUTCOMES = ("completed", "exhausted", "truncated")
 
 
 @dataclass
@@ -70,44 +68,3 @@ class SimConfig:
         if self.max_time_s is not None:
             return self.max_time_s
         return 2 * PAPER_TIME_CAP_S * area_m2 / PAPER_AREA_M2
-
-
-@dataclass
-class PhysicsMetrics:
-    outcome: str  # completed / exhausted (no frontier left below the completion rule) / truncated
-    time_s: float
-    distance_m: float
-    coverage: float  # the team's known free cells that are truly free / the true reachable free cells
-    map_agreement: float  # the worst robot's share of known cells that match the ground truth
-    wall_collisions: int  # contact onsets of a robot body with a wall
-    robot_collisions: int  # ... with another robot
-    stuck_events: int
-    decisions: int
-    wall_s: float
-    trajectories: list = field(repr=False, default_factory=list)  # per robot (T, 2) x, y
-    goals: list = field(repr=False, default_factory=list)  # (time_s, robot, x, y) of every goal given
-
-    @property
-    def completed(self) -> bool:
-        return self.outcome == "completed"
-
-    def summary(self) -> dict:
-        return {"outcome": self.outcome, "time_s": round(self.time_s, 3),
-                "distance_m": round(self.distance_m, 3),
-                "coverage": round(self.coverage, 5), "map_agreement": round(self.map_agreement, 5),
-                "wall_collisions": self.wall_collisions, "robot_collisions": self.robot_collisions,
-                "stuck_events": self.stuck_events, "decisions": self.decisions,
-                "wall_s": round(self.wall_s, 3),
-                "real_time_factor": round(self.time_s / max(self.wall_s, 1e-9), 2)}
-
-
-def physics_planner(method: str, n_robots: int, config: SimConfig, method_params: dict | None = None,
-                    **planner_params) -> ExplorationPlanner:
-    """The planner as the harness deploys it: the robot's planning radius, its LiDAR range, the team's
-    communication range, and thresholds that read the log-odds maps' own known / unknown split."""
-    phys = config.physics
-    return ExplorationPlanner(method, n_robots, robot_radius_m=config.planning_radius_m,
-                              sensor_range_m=phys.lidar.range_m, comm_range_m=config.comm_range_m,
-                              speed_mps=phys.robot.max_speed_mps, free_threshold=50, occupied_threshold=51,
-                              method_params=method_params, **planner_params)
-

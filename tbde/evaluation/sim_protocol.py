@@ -5,33 +5,25 @@ so every method and both engines start from the same places (a paired comparison
 physics episode and the grid-world episode of the same method from the same starts; each finished task
 appends its two rows to results.csv at once, so an interrupted sweep continues where it stopped; at the end
 results.csv is rewritten in the sweep's task order. sim.json records the settings and the contents of the
-maps and checkpoints, as tbde-eval's sweep.json does (tbde.evaluation.sweep.resume_record).
+maps and checkpoints, as tbde-eval's sweep.json does: both run behind tbde.evaluation.resumable.
 """
 
 from __future__ import annotations
 
 import json
-import pathlib
 import time
 from dataclasses import asdict, dataclass, field
 
 from tbde.config import RayConfig
-from tbde.evaluation.launch import run_tasks
-from tbde.evaluation.resumable import episode_bar
-from tbde.evaluation.store import (
-    Columns,
-    SweepError,
-    claim_folder,
-    input_digests,
-    read_rows,
-    resume_record,
-    write_rows,
-)
+from tbde.evaluation.resumable import Ledger, run_resumable
+from tbde.evaluation.store import Columns, SweepError
 from tbde.evaluation.sweep import MapSource, start_seed
 from tbde.methods import make_method
 from tbde.methods.episode import run_episode
+from tbde.physics.deploy import physics_planner
 from tbde.physics.harness import PhysicsEpisode
-from tbde.physics.sim_config import OUTCOMES, SimConfig, physics_planner
+from tbde.physics.metrics import OUTCOMES
+from tbde.physics.sim_config import SimConfig
 from tbde.world.config import WorldConfig
 from tbde.world.world import ExplorationWorld
 
@@ -202,55 +194,38 @@ def _key(row: dict) -> tuple:
     return (row["method"], int(row["team_size"]), row["map_id"], int(row["run"]))
 
 
-def run_sim_sweep(sweep: SimSweep, out, workers: int = 1, progress: bool = True, launcher: str = "local",
-                  ray: RayConfig | None = None) -> list[dict]:
-    """Run every task not yet in ``out``/results.csv (one sweep per folder at a time); returns every row.
-    ``launcher``/``ray``: where the tasks run, as in tbde-eval (tbde.evaluation.launch)."""
-    out = pathlib.Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    sweep.check()
-    lock = claim_folder(out, "tbde-sim")
-    try:
-        path = out / "results.csv"
-        rows = read_rows(path, COLUMNS)
-        resume_record(out / "sim.json", sweep.identity(),
-                      input_digests(sweep.maps, sweep.methods, sweep.method_params), rows, path,
-                      "a tbde-sim sweep")
+class SimLedger(Ledger):
+    """tbde-sim's folder: results.csv (a physics and a grid-world row per task), sim.json."""
+
+    command = "tbde-sim"
+    settings = "sim.json"
+    what = "a tbde-sim sweep"
+    files = (("results.csv", COLUMNS),)
+
+    def key(self, row: dict) -> tuple:
+        return _key(row)
+
+    def finished(self, rows: list[dict]) -> tuple[list[dict], list[dict]]:
         # A task counts as done only with both rows; a half-written task (killed between rows) runs again.
         engines: dict[tuple, set] = {}
         for r in rows:
             engines.setdefault(_key(r), set()).add(r["engine"])
         done = {k for k, e in engines.items() if e == set(ENGINES)}
-        rows = [r for r in rows if _key(r) in done]
-        write_rows(path, COLUMNS, rows, "w")
-        todo = [t for t in sweep.tasks() if t.key not in done]
-        bar = episode_bar(len(sweep.tasks()), len(sweep.tasks()) - len(todo), progress)
+        return rows, [r for r in rows if _key(r) in done]
 
-        def record(pair: list[dict]) -> None:
-            write_rows(path, COLUMNS, pair, "a")
-            p = pair[0]
-            bar.set_postfix(
-                method=p["method"],
-                n=p["team_size"],
-                sim_x=f"{p['time_s'] / max(p['wall_s'], 1e-9):.0f}",
-                refresh=False,
-            )
-            bar.update()
+    def postfix(self, pair: list[dict]) -> dict:
+        p = pair[0]
+        sim_x = p["time_s"] / max(p["wall_s"], 1e-9)
+        return {"method": p["method"], "n": p["team_size"], "sim_x": f"{sim_x:.0f}"}
 
-        try:
-            run_tasks(run_sim_task, sweep, todo, workers, record, launcher, ray)
-        finally:
-            bar.close()
-        # Rows were appended as tasks finished; in the sweep's task order (physics, then grid) the file is the
-        # same whatever the launcher, the number of workers or the interruptions.
-        order = {t.key: i for i, t in enumerate(sweep.tasks())}
+    def place(self, row: dict, order: dict[tuple, int]) -> tuple:
+        """In the sweep's task order, physics then grid; rows of a larger earlier sweep stay, after these."""
+        i = order.get(_key(row))
+        return (len(order), 0) if i is None else (i, ENGINES.index(row["engine"]))
 
-        def place(r: dict) -> tuple:  # rows of a larger earlier sweep stay, after these, in their order
-            i = order.get(_key(r))
-            return (len(order), 0) if i is None else (i, ENGINES.index(r["engine"]))
 
-        rows = sorted(read_rows(path, COLUMNS), key=place)
-        write_rows(path, COLUMNS, rows, "w")
-        return rows
-    finally:
-        lock.release()
+def run_sim_sweep(sweep: SimSweep, out, workers: int = 1, progress: bool = True, launcher: str = "local",
+                  ray: RayConfig | None = None) -> list[dict]:
+    """Run every task not yet in ``out``/results.csv (one sweep per folder at a time); returns every row.
+    ``launcher``/``ray``: where the tasks run, as in tbde-eval (tbde.evaluation.resumable)."""
+    return run_resumable(SimLedger(), sweep, out, run_sim_task, workers, progress, launcher, ray)

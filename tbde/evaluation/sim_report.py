@@ -8,6 +8,7 @@ import pathlib
 
 import numpy as np
 
+from tbde.evaluation.plotting import pyplot, save_figure
 from tbde.evaluation.report import BASELINE, mean_ci, ratio_of_means
 from tbde.evaluation.video import FrameRecorder, write_video
 
@@ -169,11 +170,10 @@ def sweep_figures(rows: list[dict]) -> dict:
 
 def figure10(sweep, method: str, map_id: str, run: int, path) -> pathlib.Path:
     """The paths of one episode per team size (re-run: episodes are deterministic): the paper's Figure 10."""
-    from tbde.evaluation.report import _pyplot, _save
-    from tbde.physics.protocol import SimTask
+    from tbde.evaluation.sim_protocol import SimTask
     from tbde.physics.render import path_plot
 
-    plt = _pyplot()
+    plt = pyplot()
     teams = list(sweep.team_sizes)
     fig, axes = plt.subplots(1, len(teams), figsize=(4.2 * len(teams), 4.4), squeeze=False)
     for ax, n in zip(axes[0], teams, strict=True):
@@ -184,14 +184,14 @@ def figure10(sweep, method: str, map_id: str, run: int, path) -> pathlib.Path:
             f"{n} robots: {metrics.time_s:.1f} s, {metrics.distance_m:.1f} m ({metrics.outcome})", fontsize=9
         )
     fig.suptitle(f"{method} in MuJoCo, map {map_id}: paths, starts (green), goals (blue)", fontsize=10)
-    return _save(plt, fig, path)
+    return save_figure(plt, fig, path)
 
 
 def episode_video(
     sweep, method: str, team_size: int, map_id: str, run: int, path, fps: int = 10, speedup: float = 4.0
 ) -> pathlib.Path:
     """A video of one physics episode, ``speedup`` x real time."""
-    from tbde.physics.protocol import SimTask
+    from tbde.evaluation.sim_protocol import SimTask
     from tbde.physics.render import render_frame
 
     episode = sweep.physics_episode(SimTask(method, team_size, map_id, run))
