@@ -1,10 +1,10 @@
 # @package _global_
-# The small pixel-head preset: the paper's TBDE-Net (map head, MADDPG) trained on a 2-core CPU in <= 15 minutes
+# The small pixel-head preset: the paper's TBDE-Net (map head, MADDPG) trained on 2 CPU cores in <= 15 minutes
 # (tbde-train preset=cpu_small; make run trains preset=cpu_small_candidates instead).
 # 6.4 m x 6.4 m maps (64 x 64 at 0.1 m, section 5.1's generator), a 3 m LiDAR, 2 robots, 5 m comm;
 # a 2-layer 64-wide Transformer MFE over 8 x 8 patches (tokens concatenated, so where things are
 # survives), a 64-unit LSTM; MADDPG with Table 1's batch and buffer.
-# Beyond the paper, because 15 CPU minutes give only ~1000 Adam updates (measured: docs/results.md):
+# Beyond the paper, because 15 CPU minutes give only ~1000 Adam updates (measured: docs/lab-notebook.md §3):
 # the planner's path lengths as inputs with a skip into the head (model.distances, model.head.skip),
 # a linear travel term in the critic (model.critic.linear_travel), time discounting, 8 updates per
 # batch, lr 3e-4 with tau 0.005, and 30 evaluation maps for choosing best.pt.
