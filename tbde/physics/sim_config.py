@@ -4,9 +4,9 @@ and the episode's rules (its measures: `tbde.physics.metrics`; its planner: `tbd
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 
-from tbde.config import need
+from tbde.config import check_keys, need
 from tbde.physics.config import PhysicsConfig
 from tbde.physics.control import ControlConfig
 from tbde.world.config import PAPER_AREA_M2, PAPER_TIME_CAP_S
@@ -35,8 +35,7 @@ class SimConfig:
         if isinstance(self.physics, dict):
             self.physics = PhysicsConfig.from_dict(self.physics)
         if isinstance(self.control, dict):
-            known = {f.name for f in fields(ControlConfig)}
-            need(set(self.control) <= known, "control", f"keys among {sorted(known)}", sorted(self.control))
+            check_keys("control config", ControlConfig, self.control)
             self.control = ControlConfig(**self.control)
         need(isinstance(self.comm_range_m, int | float) and self.comm_range_m >= 0, "comm_range_m",
              ">= 0 (inf: unlimited)", self.comm_range_m)
