@@ -161,3 +161,18 @@ def test_sim_defaults_follow_the_users_methods_and_teams():
         SimRunConfig(methods=["nearest_frontier"], video_method="tbde_net")
     with pytest.raises(ConfigError, match="baseline must be one of the methods"):
         SimRunConfig(methods=["random_frontier"], baseline="nearest_frontier")
+
+
+def test_the_papers_tbde_net_is_its_own_row_never_beside_our_network():
+    def row(method, engine, time):
+        return {"method": method, "team_size": "2", "map_id": "m1", "run": "0", "engine": engine,
+                "outcome": "completed", "time_s": str(time), "distance_m": "10", "coverage": "0.99",
+                "wall_collisions": "0", "robot_collisions": "0", "stuck_events": "0", "map_agreement": "1",
+                "wall_s": "1"}
+    rows = [row(m, e, t) for m, t in (("tbde_net", 8), ("nearest_frontier", 10)) for e in ("physics", "grid")]
+    lines = table3_markdown(rows).splitlines()
+    ours = next(line for line in lines if line.startswith("| 2 | tbde_net |"))
+    paper = next(line for line in lines if line.startswith("| 2 | TBDE-Net (paper) |"))
+    nf = next(line for line in lines if line.startswith("| 2 | nearest_frontier |"))
+    assert ours.endswith("| – |") and paper.endswith("| 31.2, 78.7 |") and nf.endswith("| 39.1, 89.9 |")
+    assert "TBDE-Net (paper)" not in table3_markdown([r for r in rows if r["method"] == "nearest_frontier"])

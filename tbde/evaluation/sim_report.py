@@ -12,11 +12,14 @@ from tbde.evaluation.plotting import pyplot, save_figure
 from tbde.evaluation.report import BASELINE, mean_ci, ratio_of_means
 from tbde.evaluation.video import FrameRecorder, write_video
 
-# Table 3 of the paper (Vrep, ROS move_base with TEB): team size -> method -> (time s, distance m).
+# Table 3 of the paper (Vrep, ROS move_base with TEB): team size -> row -> (time s, distance m). Nearest
+# frontier is our algorithm of the same name and sits beside our row; the paper's TBDE-Net is a row of
+# its own (our tbde_net runs another network: the checkpoint it was given), shown under ours.
+PAPER_TBDE_NET = "TBDE-Net (paper)"
 PAPER_TABLE3 = {
-    2: {"tbde_net": (31.2, 78.7), "nearest_frontier": (39.1, 89.9)},
-    3: {"tbde_net": (25.6, 99.3), "nearest_frontier": (26.3, 103.7)},
-    4: {"tbde_net": (23.5, 107.1), "nearest_frontier": (27.2, 127.3)},
+    2: {PAPER_TBDE_NET: (31.2, 78.7), "nearest_frontier": (39.1, 89.9)},
+    3: {PAPER_TBDE_NET: (25.6, 99.3), "nearest_frontier": (26.3, 103.7)},
+    4: {PAPER_TBDE_NET: (23.5, 107.1), "nearest_frontier": (27.2, 127.3)},
 }
 
 
@@ -106,7 +109,7 @@ def table3_markdown(rows: list[dict], baseline: str = BASELINE) -> str:
             gap, lo, hi, pairs = (
                 ratio_gap(rows, method, n, baseline) if method != baseline else (math.nan,) * 4
             )
-            paper = PAPER_TABLE3.get(n, {}).get(method.split(":", 1)[0])
+            paper = PAPER_TABLE3.get(n, {}).get(method)  # classical rows only: never beside a network
             lines.append(
                 f"| {n} | {method} | {_cell([float(r['time_s']) for r in done])} "
                 f"| {_cell([float(r['distance_m']) for r in done])} "
@@ -125,6 +128,10 @@ def table3_markdown(rows: list[dict], baseline: str = BASELINE) -> str:
                 f"| {'–' if math.isnan(gap) else f'{gap:+.3f} [{lo:+.3f}, {hi:+.3f}] ({pairs})'} "
                 f"| {'–' if paper is None else f'{paper[0]}, {paper[1]}'} |"
             )
+        ran_ours = any(m.split(":", 1)[0] == "tbde_net" for m in methods)
+        if ran_ours and PAPER_TBDE_NET in PAPER_TABLE3.get(n, {}):
+            t_p, d_p = PAPER_TABLE3[n][PAPER_TBDE_NET]
+            lines.append(f"| {n} | {PAPER_TBDE_NET} | – | – | – | – | – | – | – | – | – | {t_p}, {d_p} |")
     f = sweep_figures(rows)
     if f:
         lines += [
