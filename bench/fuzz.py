@@ -53,7 +53,7 @@ class Checker:
 
     def __init__(self, world, log=None, ignore=()):
         from tbde.world.cells import FREE, OBSTACLE
-        from tbde.world.planning import disk_kernel, traversable_mask
+        from tbde.world.shortest_paths import disk_kernel, traversable_mask
 
         self.world, self.log, self.free, self.obstacle = world, log, FREE, OBSTACLE
         self.ignore, self.ignored = frozenset(ignore), Counter()  # kinds counted, not raised

@@ -15,8 +15,8 @@ from tbde.methods.episode import run_episode
 from tbde.modules.candidates import make_candidate_actor_critic
 from tbde.training.warm_start import DAggerWarmStart
 from tbde.world import ExplorationWorld, WorldConfig
-from tbde.world.candidates import CAP, CandidateBuilder
-from tbde.world.planning import PathsFrom, Planner
+from tbde.world.candidate_tokens import CAP, CandidateBuilder
+from tbde.world.shortest_paths import PathsFrom, Planner
 
 
 def _advance(world, steps):

@@ -14,7 +14,7 @@ from tbde.world.frontiers import (
     goal_is_live,
     in_live_cluster,
 )
-from tbde.world.planning import PathsFrom, Planner, reachable_from
+from tbde.world.shortest_paths import PathsFrom, Planner, reachable_from
 
 _CHARS = {".": FREE, "#": OBSTACLE, "?": UNKNOWN}
 

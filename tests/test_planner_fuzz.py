@@ -34,7 +34,7 @@ from tbde.config import ConfigError
 from tbde.planner import ExplorationPlanner, OccupancyGrid, TeamMessages
 from tbde.planner.api import ESCAPE_RADII
 from tbde.world.cells import FREE, OBSTACLE, UNKNOWN
-from tbde.world.planning import (
+from tbde.world.shortest_paths import (
     PathsFrom,
     Planner,
     disk_kernel,

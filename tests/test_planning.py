@@ -1,4 +1,4 @@
-"""Tests for tbde.world.planning: traversability, exact 8-connected Dial shortest paths, early stops."""
+"""Tests for tbde.world.shortest_paths: traversability, exact 8-connected Dial shortest paths, early stops."""
 
 import math
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from tbde.world.cells import FREE, OBSTACLE, UNKNOWN
-from tbde.world.planning import (
+from tbde.world.shortest_paths import (
     PathsFrom,
     Planner,
     disk_kernel,

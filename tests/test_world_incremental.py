@@ -17,7 +17,7 @@ from tbde.world import tiles as tk
 from tbde.world.cells import FREE, OBSTACLE, UNKNOWN
 from tbde.world.frontiers import _nearest_free, frontier_mask, frontier_targets
 from tbde.world.incremental import TILE_SHIFT, WorldIndex
-from tbde.world.planning import Planner, reachable_from, traversable_mask
+from tbde.world.shortest_paths import Planner, reachable_from, traversable_mask
 
 
 def replay(reference: bool, size: int, seed: int, config: WorldConfig, method: str):

@@ -16,7 +16,7 @@ import numpy as np
 
 from tbde.envs.keys import METRIC_FLOAT_NAMES, METRIC_INT_NAMES, METRIC_OVERLAP
 from tbde.envs.observation import observe
-from tbde.world.candidates import CandidateBuilder
+from tbde.world.candidate_tokens import CandidateBuilder
 from tbde.world.cells import FREE
 from tbde.world.config import WorldConfig
 from tbde.world.maps import GridMap

@@ -11,7 +11,7 @@ import numpy as np
 
 from tbde.envs import keys as K
 from tbde.envs.schema import AGE_CAP_S, OBSERVED_GROUPS, entries
-from tbde.world.candidates import N_FEATURES, CandidateBuilder
+from tbde.world.candidate_tokens import N_FEATURES, CandidateBuilder
 from tbde.world.queries import HEARD_AGE, HEARD_CELL, HEARD_GOAL, DecisionQueries
 from tbde.world.sectors import sector_targets
 
@@ -28,7 +28,7 @@ def observe(world: DecisionQueries, distances: bool = False, candidates: int = 0
     ``distances`` adds the planner's path lengths (cells): "target_distance" float32 (n, H*W), from
     each acting robot to each of its targets (0 elsewhere and for non-acting robots), and
     "goal_distance" float32 (n, 1), what each robot still has to travel to its goal (0: none).
-    ``candidates=k`` adds each acting robot's k nearest targets as tokens (`tbde.world.candidates`):
+    ``candidates=k`` adds each acting robot's k nearest targets as tokens (`tbde.world.candidate_tokens`):
     "candidate_features" float32 (n, k, F), "candidate_cells" int64 (n, k) (-1: padding) and
     "candidate_mask" bool (n, k) (all False for a robot that is not acting). ``fresh``: goals
     (cells) that robots chose earlier in this decision round; a robot's tokens count those of the

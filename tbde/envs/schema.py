@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from tbde.envs import keys as K
-from tbde.world.candidates import CAP, FEATURES, N_FEATURES
+from tbde.world.candidate_tokens import CAP, FEATURES, N_FEATURES
 from tbde.world.cells import FREE
 
 #: Seconds reported for a teammate never heard from (the world says inf; specs stay finite).
@@ -105,7 +105,7 @@ class EnvOptions:
     model makes (`tbde.modules.factory.env_options`) and every env built for it takes.
 
     ``distances``: the planner's path lengths; ``candidates=k``: each acting robot's k nearest frontier
-    targets as tokens (`tbde.world.candidates`); ``sectors=s``: each direction sector's nearest target
+    targets as tokens (`tbde.world.candidate_tokens`); ``sectors=s``: each direction sector's nearest target
     (DME-DRL, `tbde.world.sectors`); ``turns``: decisions in turn (TorchRL env and learned methods).
     """
 
@@ -175,7 +175,7 @@ _OPTIONAL_AGENT = (
     _e(K.TARGET_DISTANCE, np.float32, lambda s: (s.n, s.h * s.w), 0.0, _path, group="distances",
        doc="path length (cells) from each acting robot to each of its targets; 0 elsewhere"),
     _e(K.CANDIDATE_FEATURES, np.float32, lambda s: (s.n, s.candidates, N_FEATURES), lambda s: _FEATURE_LOW,
-       CAP, group="candidates", doc="each acting robot's k nearest targets as tokens (world.candidates)"),
+       CAP, group="candidates", doc="each acting robot's k nearest targets as tokens (candidate_tokens)"),
     _e(K.CANDIDATE_CELLS, np.int64, lambda s: (s.n, s.candidates), -1, _flat, group="candidates",
        doc="the tokens' flat cells; -1: padding"),
     _e(K.CANDIDATE_MASK, np.bool_, lambda s: (s.n, s.candidates), 0, 1, group="candidates",

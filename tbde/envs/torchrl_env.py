@@ -109,7 +109,7 @@ class ExplorationEnv(EnvBase):
     defaults). `seed`: seeds the Generator (None: fresh entropy). `distances`: also emit the
     planner's path lengths ("target_distance", "goal_distance"). `candidates=k`: also each acting
     robot's k nearest frontier targets as tokens ("candidate_features", "candidate_cells",
-    "candidate_mask"; `tbde.world.candidates`), for the candidate policy. `sectors=s`: also each
+    "candidate_mask"; `tbde.world.candidate_tokens`), for the candidate policy. `sectors=s`: also each
     acting robot's nearest target per direction sector ("sector_cells", "sector_mask";
     `tbde.world.sectors`), for DME-DRL. `turns`: decisions in turn (module docstring). These four
     are an `EnvOptions` (``env.options``): what a model declares it needs

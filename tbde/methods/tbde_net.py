@@ -29,7 +29,7 @@ from tbde.modules.checkpoint import load_policy
 from tbde.modules.factory import declared_env_options, env_options, model_config, runs_any_size
 from tbde.modules.inference import INFERENCE_MODES, inference_context, quantize_int8
 from tbde.modules.memory import find_lstm
-from tbde.world.candidates import CandidateBuilder
+from tbde.world.candidate_tokens import CandidateBuilder
 from tbde.world.world import ExplorationWorld
 
 #: The checkpoint shipped with the package (the paper's world, teams of 2 to 4; docs/results.md).

@@ -1,6 +1,6 @@
 """The frontier-candidate policy and critic: attention over a robot's candidate goals (a pointer head).
 
-A robot's k nearest frontier targets arrive as tokens (`tbde.world.candidates`); they attend to
+A robot's k nearest frontier targets arrive as tokens (`tbde.world.candidate_tokens`); they attend to
 map tokens (the robot's own map pooled to ``grid x grid`` patches, with its and its teammates'
 last-heard positions) and to each other, and a pointer head gives one logit per candidate. The
 logits are written over the map's cells (the env's action), so the MADDPG loss, the replay
@@ -22,7 +22,7 @@ from torchrl.modules import MaskedCategorical, ProbabilisticActor
 
 from tbde.envs import keys
 from tbde.modules.layers import make_mlp, scatter_to_cells
-from tbde.world.candidates import N_FEATURES
+from tbde.world.candidate_tokens import N_FEATURES
 
 MAP_CHANNELS = 5  # unknown, free, obstacle, own position, teammates' positions
 UNKNOWN, OBSTACLE, FREE = 0, 100, 200

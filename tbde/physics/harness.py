@@ -28,7 +28,7 @@ from tbde.planner import ExplorationPlanner, OccupancyGrid, TeamMessages
 from tbde.world.cells import FREE, OBSTACLE, UNKNOWN
 from tbde.world.frontiers import goal_is_live
 from tbde.world.maps import GridMap
-from tbde.world.planning import PathsFrom, Planner, disk_kernel, nearest_traversable, traversable_mask
+from tbde.world.shortest_paths import PathsFrom, Planner, disk_kernel, nearest_traversable, traversable_mask
 
 
 class PhysicsEpisode:

@@ -21,7 +21,7 @@ from tbde.planner.snapshot import DecisionSnapshot
 from tbde.world.cells import FREE, UNKNOWN
 from tbde.world.config import WorldConfig
 from tbde.world.frontiers import frontier_cells_near, frontier_targets, goal_is_live
-from tbde.world.planning import (
+from tbde.world.shortest_paths import (
     PathsFrom,
     Planner,
     disk_kernel,

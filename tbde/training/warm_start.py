@@ -22,7 +22,7 @@ from tbde.envs.keys import ACTING, ACTION_MASK, LOGITS
 from tbde.envs.observation import observation_tensordict, observe
 from tbde.envs.schema import EnvOptions
 from tbde.methods import PolicyMethod, make_method
-from tbde.world.candidates import CandidateBuilder
+from tbde.world.candidate_tokens import CandidateBuilder
 from tbde.world.config import WorldConfig
 from tbde.world.maps import GridMap
 from tbde.world.world import ExplorationWorld

@@ -26,7 +26,7 @@ import numpy as np
 from numba import njit
 
 from tbde.world.cells import FREE, UNKNOWN
-from tbde.world.planning import PathsFrom
+from tbde.world.shortest_paths import PathsFrom
 
 PIPELINES = ("robust", "paper")
 CANNY_LOW, CANNY_HIGH = 600, 650  # the paper's thresholds

@@ -20,7 +20,7 @@ import numpy as np
 
 from tbde.world import tiles as tk
 from tbde.world.frontiers import CANNY_HIGH, CANNY_LOW, FrontierTargets, frontier_mask, frontier_targets
-from tbde.world.planning import (
+from tbde.world.shortest_paths import (
     PathsFrom,
     Planner,
     disk_kernel,

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tbde.world.planning import PathsFrom, Planner
+from tbde.world.shortest_paths import PathsFrom, Planner
 from tbde.world.world import RobotView
 
 

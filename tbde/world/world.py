@@ -23,14 +23,14 @@ from tbde.world.frontiers import FrontierTargets, frontier_cells_near, goal_is_l
 from tbde.world.incremental import WorldIndex
 from tbde.world.lidar import flat_rays
 from tbde.world.maps import GridMap
-from tbde.world.planning import (
+from tbde.world.queries import WorldQueries
+from tbde.world.reward import reward_terms
+from tbde.world.shortest_paths import (
     Planner,
     disk_kernel,
     disk_offsets,
     traversable_mask,
 )
-from tbde.world.queries import WorldQueries
-from tbde.world.reward import reward_terms
 from tbde.world.types import EpisodeMetrics, GoalError, PlacementError, RobotView, StepResult
 
 __all__ = ["EpisodeMetrics", "ExplorationWorld", "GoalError", "PlacementError", "RobotView", "StepResult"]
