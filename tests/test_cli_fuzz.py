@@ -60,6 +60,7 @@ def _compose(compose_cfg, name, overrides):
         return None, err
 
 
+@pytest.mark.slow  # 4 x 60 composed command lines: ~40 s
 @pytest.mark.parametrize("name", ["train", "eval", "explore", "sim"])
 def test_random_settings_are_accepted_or_refused_by_name(compose_cfg, name):
     keys = _leaves(name)

@@ -11,9 +11,10 @@ robot with the inflation (the rule of `ExplorationWorld.step`). Nothing else: no
 numpy RuntimeWarning (they are errors here). A well-formed call is never refused (but for a robot wider
 than the map in cells), nor a frame change without reset() accepted.
 
-Deterministic (``derandomize=True``). The fast loop runs FAST_EXAMPLES episodes of the classical methods
-and FAST_LEARNED of each learned one (about 12 s in all); ``TBDE_FUZZ_EXAMPLES=N`` runs N and N // 10. With
-``-s`` each test prints how many episodes and calls ran and how each kind of call ended, e.g.
+Deterministic (``derandomize=True``). Marked slow: make test runs FAST_EXAMPLES episodes of the
+classical methods and FAST_LEARNED of each learned one (about 12 s in all); ``TBDE_FUZZ_EXAMPLES=N``
+runs N and N // 10. With ``-s`` each test prints how many episodes and calls ran and how each
+kind of call ended, e.g.
 ``TBDE_FUZZ_EXAMPLES=20000 .venv/bin/python -m pytest tests/test_planner_fuzz.py -s -q``.
 """
 
@@ -457,10 +458,12 @@ def _fuzz(methods, n_robots, examples, learned=False, cache=False):
     return tally
 
 
+@pytest.mark.slow  # 500 episodes: every fault must be met and refused
 def test_fuzz_classical_methods():
     _fuzz(["nearest_frontier", "random_frontier"], [1, 2, 3], EXAMPLES)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", ["dme_drl", "tbde_net"])
 def test_fuzz_learned_methods(method):
     _fuzz([method], [2, 3], LEARNED_EXAMPLES, learned=True, cache=True)
