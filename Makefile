@@ -28,15 +28,19 @@ run: $(STAMP)
 explore: $(STAMP)
 	$(BIN)/tbde-explore out=runs/explore
 
-# Everything (CI): lint, then every test, the slow ones included.
+# pytest-xdist: one worker per core; a module marked xdist_group (a module fixture such as a wheel or a
+# Ray instance) stays on one worker. Single files run faster without it: .venv/bin/python -m pytest tests/x.py
+XDIST := -n auto --dist loadgroup
+
+# Everything (CI): lint, then every test (the docstrings' Examples too), the slow ones included.
 test: $(DEV_STAMP)
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest $(XDIST)
 
 # The quick loop: lint, then all but the tests marked slow (end-to-end training, multi-process, CLI).
 test-fast: $(DEV_STAMP)
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest -m "not slow"
+	$(BIN)/python -m pytest $(XDIST) -m "not slow"
 
 bench: $(STAMP)
 	$(BIN)/python bench/sim_speed.py

@@ -19,6 +19,9 @@ from tbde.evaluation.config import check_launcher
 from tbde.evaluation.store import read_rows
 from tbde.evaluation.sweep import RESULT_COLUMNS, run_task
 
+# one xdist worker runs this module: its module fixture is built once
+pytestmark = pytest.mark.xdist_group("eval_ray")
+
 
 @pytest.fixture(scope="module")
 def ray_instance():

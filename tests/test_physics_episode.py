@@ -58,6 +58,10 @@ def _room_map(h: int, w: int) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------ one recorded episode, many checks
+# one xdist worker runs this module: its module fixture is built once
+pytestmark = pytest.mark.xdist_group("physics_episode")
+
+
 @pytest.fixture(scope="module")
 def recorded():
     """A 2-robot episode on an 8 m random map, with every control period's commands, wheel speeds, measured

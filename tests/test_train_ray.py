@@ -13,6 +13,9 @@ from tbde.training import collectors
 from tbde.training.ray_collector import remote_weights, require_ray
 from tbde.training.trainer import train
 
+# one xdist worker runs this module: its module fixture is built once
+pytestmark = pytest.mark.xdist_group("train_ray")
+
 
 @pytest.fixture(scope="module")
 def local_ray():
@@ -87,4 +90,5 @@ def test_ray_collectors_repeat_the_local_workers(local_ray, tiny_cfg, tmp_path):
         ends[backend] = ([r[:wall] + r[wall + 1:] for r in rows], last)
     (rows_ray, ray_ckpt), (rows_local, local_ckpt) = ends["ray"], ends["local"]
     assert rows_ray == rows_local and len(rows_ray) == 7
-    assert all(torch.equal(ray_ckpt["loss"][k], local_ckpt["loss"][k]) for k in local_ckpt["loss"])
+    ray_w, local_w = ray_ckpt["learner"]["loss"], local_ckpt["learner"]["loss"]
+    assert all(torch.equal(ray_w[k], local_w[k]) for k in local_w)

@@ -36,6 +36,10 @@ def _frames(n=4, shape=(20, 30)):
     return [rng.integers(0, 4, (*shape, 3), dtype=np.uint8) * 60 for _ in range(n)]
 
 
+# one xdist worker runs this module: its module fixture is built once
+pytestmark = pytest.mark.xdist_group("video")
+
+
 @pytest.fixture(scope="module")
 def grid():
     return random_map(3, size=SIZE)

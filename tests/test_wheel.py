@@ -17,6 +17,10 @@ REPO = pathlib.Path(__file__).resolve().parents[1]
 TINY = ["map_size=40", "env.sensor_range_m=1.5"]
 
 
+# one xdist worker runs this module: its module fixture is built once
+pytestmark = pytest.mark.xdist_group("wheel")
+
+
 @pytest.fixture(scope="module")
 def installed(tmp_path_factory):
     """``pip wheel`` of a copy of the source (so nothing is built in the checkout), installed with
