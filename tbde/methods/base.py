@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from tbde.world.world import ExplorationWorld, RobotView
+from tbde.world.queries import DecisionQueries
+from tbde.world.types import RobotView
 
 
 class Method:
@@ -10,7 +11,8 @@ class Method:
 
     `choose(view)` gets only what the deciding robot knows (`RobotView`) and returns a flat
     cell index, normally one of `view.targets.cells`. `reset(n_robots)` clears any memory at
-    the start of an episode. `goals(world)` decides for every asking robot in turn; `fresh`
+    the start of an episode. `goals(world)` (the world or the planner's snapshot: any
+    `DecisionQueries`) decides for every asking robot in turn; `fresh`
     holds the goals chosen earlier in the same round by robots in contact with the deciding one
     (they would have told it), so coordinated methods can take them into account.
     """
@@ -26,7 +28,7 @@ class Method:
     def choose(self, view: RobotView, fresh: dict[int, int]) -> int:
         raise NotImplementedError
 
-    def goals(self, world: ExplorationWorld) -> dict[int, int]:
+    def goals(self, world: DecisionQueries) -> dict[int, int]:
         chosen: dict[int, int] = {}
         for robot in world.asking:
             view = world.view(robot)

@@ -30,7 +30,7 @@ from tbde.modules.factory import declared_env_options, env_options, model_config
 from tbde.modules.inference import INFERENCE_MODES, inference_context, quantize_int8
 from tbde.modules.memory import find_lstm
 from tbde.world.candidate_tokens import CandidateBuilder
-from tbde.world.world import ExplorationWorld
+from tbde.world.queries import DecisionQueries
 
 #: The checkpoint shipped with the package (the paper's world, teams of 2 to 4; docs/results.md).
 SHIPPED_CHECKPOINT = pathlib.Path(__file__).resolve().parents[1] / "checkpoints" / "tbde_candidates_paper.pt"
@@ -116,7 +116,7 @@ class PolicyMethod(Method):
             z = torch.zeros(n_robots, 1, self.hidden, device=self.device)
             self._state = (z, z.clone())
 
-    def goals(self, world: ExplorationWorld) -> dict[int, int]:
+    def goals(self, world: DecisionQueries) -> dict[int, int]:
         if self._first:
             self.check_task(world.n, (world.h, world.w))
         if self.turns:
@@ -145,7 +145,7 @@ class PolicyMethod(Method):
         self._first = False
         return out.get(ACTION).cpu()
 
-    def _goals_in_turn(self, world: ExplorationWorld) -> dict[int, int]:
+    def _goals_in_turn(self, world: DecisionQueries) -> dict[int, int]:
         """Robot by robot, as the training env's turns: each is the only one acting and sees the
         goals that teammates in contact chose before it in this round, as the coordinated baselines do."""
         chosen: dict[int, int] = {}
