@@ -15,11 +15,12 @@ from __future__ import annotations
 import dataclasses
 import io
 import os
+import warnings
 
 import torch
-from torchrl.collectors import Collector, MultiSyncCollector
 from torchrl.envs import Compose, InitTracker, RewardSum, TransformedEnv
 from torchrl.envs.transforms import Transform
+from torchrl.weight_update import SharedMemWeightSyncScheme
 
 from tbde.config import RayConfig
 from tbde.envs.keys import EPISODE_REWARD, REWARD
@@ -29,6 +30,13 @@ from tbde.modules.memory import find_lstm, primer
 from tbde.training.config import CollectorConfig
 from tbde.world.config import WorldConfig
 from tbde.world.maps import GridMap
+
+with warnings.catch_warnings():
+    # importing torchrl.collectors (0.15) defines TorchRL's own deprecated WeightUpdaterBase subclasses,
+    # each with a DeprecationWarning; nothing here uses them (weights go through WeightSyncSchemes)
+    warnings.filterwarnings("ignore", r"Creating \w+ which inherits from WeightUpdaterBase",
+                            DeprecationWarning)
+    from torchrl.collectors import Collector, MultiSyncCollector
 
 
 class RunState(Transform):
@@ -116,7 +124,10 @@ def make_collector(cfg: CollectorConfig, ray_cfg: RayConfig, factories: list[Env
                   env_device="cpu", storing_device="cpu")
     if len(factories) == 1:
         return Collector(factories[0](), policy, **kwargs)
-    return MultiSyncCollector(factories, policy, **kwargs)
+    # shared memory, not atomic: the workers read the learner's weights in place, so every update is seen
+    # by the next batch (the collector waits between batches); TorchRL 0.16 makes atomic the default
+    schemes = {"policy": SharedMemWeightSyncScheme(atomic=False)}
+    return MultiSyncCollector(factories, policy, weight_sync_schemes=schemes, **kwargs)
 
 
 def _worker_parts(collector, sd) -> list[dict]:

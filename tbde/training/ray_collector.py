@@ -60,6 +60,7 @@ def make_ray_collector(cfg: CollectorConfig, ray_cfg: RayConfig, factories: list
     require_ray()
     from torchrl.collectors import Collector
     from torchrl.collectors.distributed import RayCollector
+    from torchrl.weight_update import RayWeightSyncScheme
 
     local = copy.deepcopy(policy).cpu()  # what each remote collector unpickles: no CUDA tensor
     collector = RayCollector(
@@ -67,6 +68,7 @@ def make_ray_collector(cfg: CollectorConfig, ray_cfg: RayConfig, factories: list
         collector_class=Collector, num_collectors=len(factories),
         collector_kwargs={"policy_device": "cpu", "env_device": "cpu", "storing_device": "cpu"},
         remote_configs={"num_cpus": cfg.cpus_per_worker, "num_gpus": 0},
+        weight_sync_schemes={"policy": RayWeightSyncScheme()},  # through the Ray object store
     )
     push_weights(collector, policy)  # TorchRL's weight sync starts on the first push
     return collector
