@@ -27,6 +27,10 @@ def make_ppo_loss(actor, critic, cfg: PPOConfig) -> ClipPPOLoss:
         critic_coeff=cfg.critic_coeff,
         loss_critic_type="smooth_l1",
         normalize_advantage=cfg.normalize_advantage,
+        # the advantage is (B, n, 1): one mean and std over the minibatch and every robot together
+        # (one team reward, one shared actor: the robots are exchangeable). Excluding the size-1 last
+        # dim keeps exactly those joint statistics and tells TorchRL the agent dim is meant to be pooled.
+        normalize_advantage_exclude_dims=(-1,),
     )
     loss.set_keys(
         action=keys.ACTION, sample_log_prob=keys.ACTION_LOG_PROB, value=keys.STATE_VALUE,
