@@ -24,7 +24,7 @@ import torch
 
 from tbde.envs.keys import ACTING, ACTION, LOGITS
 from tbde.methods import NearestFrontier, PolicyMethod, make_method
-from tbde.modules.config import ModelConfig
+from tbde.modules.config import TBDENetConfig
 from tbde.modules.factory import build_actor_critic
 from tbde.modules.inference import INFERENCE_MODES
 from tbde.world import ExplorationWorld, WorldConfig, random_map
@@ -68,7 +68,7 @@ def main() -> None:
     paper_actor = None
     if args.model == "paper":  # the paper's sizes and pixel head, random weights (no pixel checkpoint ships)
         torch.manual_seed(0)
-        paper_actor = build_actor_critic(ModelConfig(), (222, 222), args.robots)[0].eval()
+        paper_actor = build_actor_critic(TBDENetConfig(), (222, 222), args.robots)[0].eval()
     methods = [build(args, mode, paper_actor) for mode in modes]
     for m in methods:
         m.inference_policy = Recorder(m.inference_policy)

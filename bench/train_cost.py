@@ -136,7 +136,7 @@ def main() -> None:
         opt.step()
 
     upd = timed(update, args.updates, sync)
-    fpb, upb = int(cfg.collector.frames_per_batch), cfg.trainer.updates_per_batch
+    fpb, upb = int(cfg.collector.frames_per_batch), cfg.algo.updates_per_batch
     per_episode = decisions * (env_step + team) + decisions / fpb * upb * upd
     res = {
         "config": args.preset or "paper",

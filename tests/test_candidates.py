@@ -214,10 +214,11 @@ def test_actor_warmup_updates_leave_the_actor_alone(tmp_path, tiny_cfg):
     out.mkdir()
     trainer = Trainer(tiny_cfg(out, "model=tbde_candidates", "trainer.episodes=3", "eval.every_episodes=0",
                                "trainer.actor_warmup_updates=1000"), out)
-    actor0 = {k: v.clone() for k, v in trainer.loss.actor_network_params.items(True, True)}
-    critic0 = {k: v.clone() for k, v in trainer.loss.value_network_params.items(True, True)}
+    actor0 = {k: v.clone() for k, v in trainer.learner.loss.actor_network_params.items(True, True)}
+    critic0 = {k: v.clone() for k, v in trainer.learner.loss.value_network_params.items(True, True)}
     summary = trainer.run()
     trainer.log.close()
     assert summary["updates"] > 0
-    assert all(torch.equal(v, actor0[k]) for k, v in trainer.loss.actor_network_params.items(True, True))
-    assert any(not torch.equal(v, critic0[k]) for k, v in trainer.loss.value_network_params.items(True, True))
+    loss = trainer.learner.loss
+    assert all(torch.equal(v, actor0[k]) for k, v in loss.actor_network_params.items(True, True))
+    assert any(not torch.equal(v, critic0[k]) for k, v in loss.value_network_params.items(True, True))

@@ -10,7 +10,7 @@ import pytest
 from hydra.errors import ConfigCompositionException
 
 from tbde.cli.evaluate import build_sweep
-from tbde.modules.config import ModelConfig
+from tbde.modules.config import TBDENetConfig
 from tbde.objectives.config import MADDPGConfig
 from tbde.training.config import TrainConfig, TrainerConfig
 from tbde.world import WorldConfig
@@ -24,13 +24,13 @@ def typed(compose_cfg):
 def test_defaults_come_from_the_dataclasses(typed):
     cfg = typed("train")
     assert isinstance(cfg, TrainConfig)
-    assert cfg.env == WorldConfig() and cfg.model == ModelConfig() and cfg.algo == MADDPGConfig()
+    assert cfg.env == WorldConfig() and cfg.model == TBDENetConfig() and cfg.algo == MADDPGConfig()
     assert cfg.trainer == TrainerConfig()
 
 
 @pytest.mark.parametrize("override, field", [
     ("algo.lr_actor=abc", "algo.lr_actor"),
-    ("trainer.batch_size=1.5", "trainer.batch_size"),
+    ("algo.batch_size=1.5", "algo.batch_size"),
     ("env.n_robots=two", "env.n_robots"),
     ("model.head.skip=maybe", "model.head.skip"),
 ])
@@ -46,12 +46,50 @@ def test_an_unknown_key_is_refused(override, typed):
         typed("train", override)
 
 
+@pytest.mark.parametrize("group, override", [
+    ("model=tbde_candidates", "model.head.skip=true"),  # the candidate policy has no pixel head
+    ("model=tbde_candidates", "model.lstm_hidden=8"),  # nor an LSTM
+    ("model=dme_drl", "model.candidates=8"),
+    ("model=tbde", "model.sectors=4"),
+    ("algo=ppo", "algo.batch_size=8"),  # MADDPG's replay settings are its own
+    ("algo=maddpg", "algo.epochs=2"),  # and PPO's epochs PPO's
+    ("algo=maddpg", "trainer.batch_size=8"),  # moved to algo.batch_size
+])
+def test_each_model_and_objective_refuses_the_keys_of_the_others(group, override, typed):
+    with pytest.raises(ConfigCompositionException, match=override.split("=")[0].rsplit(".", 1)[1]):
+        typed("train", group, override)
+
+
+def test_a_moved_key_on_the_command_line_names_its_new_key():
+    from tbde.training.config import check_moved_keys
+
+    check_moved_keys(["algo.batch_size=8", "trainer.episodes=3"])
+    for item in ("trainer.batch_size=8", "+trainer.updates_per_batch=2", "trainer.slice_sampling=torchrl"):
+        with pytest.raises(ValueError, match=r"is now algo\." + item.split(".")[1].split("=")[0]):
+            check_moved_keys([item])
+    done = subprocess.run([sys.executable, "-m", "tbde.cli.train", "trainer.buffer_size=64"],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and "trainer.buffer_size is now algo.buffer_size" in done.stderr
+
+
+def test_the_model_classes_share_a_base_and_keep_their_own_defaults(typed):
+    from tbde.modules.config import CandidatesConfig, DMEDRLConfig, ModelConfig
+
+    cand, dme = typed("train", "model=tbde_candidates").model, typed("train", "model=dme_drl").model
+    assert cand == CandidatesConfig() and dme == DMEDRLConfig() and isinstance(cand, ModelConfig)
+    assert typed("train", "model=cnn").model == TBDENetConfig(name="cnn", encoder="cnn")
+    assert (cand.d_model, cand.grid, cand.candidates) == (64, 8, 32)
+    assert (dme.d_model, dme.cnn.channels, dme.sectors) == (128, [16, 32, 32], 8)
+    with pytest.raises(ValueError, match="model.share_params"):
+        typed("train", "model=tbde_candidates", "model.share_params=false")
+
+
 @pytest.mark.parametrize("override, field", [
     ("algo.lr_actor=-1", "algo.lr_actor"),
     ("algo.tau=0", "algo.tau"),
     ("algo.discount=hour", "algo.discount"),
-    ("trainer.slice_len=5", "trainer.slice_len"),
-    ("trainer.buffer_size=8", "trainer.buffer_size"),
+    ("algo.slice_len=5", "algo.slice_len"),
+    ("algo.buffer_size=8", "algo.buffer_size"),
     ("trainer.actor_warmup_updates=-1", "trainer.actor_warmup_updates"),
     ("env.reward.kind=area", "reward.kind"),
     ("collector.workers=3", "collector.frames_per_batch"),
@@ -68,7 +106,7 @@ def test_a_value_out_of_range_names_the_field(override, field, typed):
 
 def test_the_algorithm_and_the_trainer_are_separate_groups(typed):
     cfg = typed("train", "preset=cpu_small")
-    assert cfg.trainer.updates_per_batch == 8 and cfg.trainer.max_minutes == 14
+    assert cfg.algo.updates_per_batch == 8 and cfg.trainer.max_minutes == 14
     assert cfg.algo.discount == "time" and cfg.algo.lr_actor == pytest.approx(3e-4)
     assert cfg.map_size == 64 and cfg.model.distances and cfg.model.critic.linear_travel
 

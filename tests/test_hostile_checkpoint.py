@@ -67,7 +67,7 @@ def test_a_training_checkpoint_is_plain_data(tmp_path):
     """What the trainer saves loads with weights_only=True (nothing but tensors and plain data)."""
     from tbde.methods import NearestFrontier
     from tbde.methods.episode import run_episode
-    from tbde.training.checkpoints import metrics_from_state, metrics_state
+    from tbde.training.held_out import metrics_from_state, metrics_state
     from tbde.world import ExplorationWorld, random_map
     from tbde.world.config import WorldConfig
 

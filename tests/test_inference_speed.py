@@ -13,7 +13,7 @@ from tbde.envs.observation import observation_tensordict, observe
 from tbde.methods import NearestFrontier, PolicyMethod
 from tbde.modules import MapHead, TransformerMFE
 from tbde.modules.agents import AgentStack
-from tbde.modules.config import HeadConfig, ModelConfig
+from tbde.modules.config import HeadConfig, TBDENetConfig
 from tbde.modules.factory import build_actor_critic
 from tbde.modules.inference import fast_inference, inference_context, quantize_int8
 from tbde.world import ExplorationWorld
@@ -25,7 +25,7 @@ SMALL = dict(d_model=32, n_layers=2, n_heads=2, mlp_hidden=[32], lstm_hidden=32,
 
 def small_actor(shared: bool = False):
     torch.manual_seed(0)
-    actor, _ = build_actor_critic(ModelConfig(share_params=shared, **SMALL), (SIZE, SIZE), 2)
+    actor, _ = build_actor_critic(TBDENetConfig(share_params=shared, **SMALL), (SIZE, SIZE), 2)
     return actor.eval()
 
 

@@ -9,7 +9,7 @@ from torchrl.envs import Compose, InitTracker, TransformedEnv
 
 from tbde.envs.keys import ACTING, ACTION, GLOBAL_MAP, IS_INIT, REWARD, TRUNCATED, VALID, next_key
 from tbde.envs.torchrl_env import ExplorationEnv
-from tbde.modules.config import ModelConfig
+from tbde.modules.config import TBDENetConfig
 from tbde.modules.factory import build_actor_critic
 from tbde.objectives import MADDPGLoss
 
@@ -20,7 +20,7 @@ SIZE = 40
 def truncated_episode(tiny_maps, tiny_world):
     """One episode cut by a 2 s cap, as a (1, T) slice: ((actor, critic), batch)."""
     torch.manual_seed(0)
-    model = ModelConfig(d_model=16, n_layers=1, n_heads=2, mlp_hidden=[16], lstm_hidden=16, memory="none")
+    model = TBDENetConfig(d_model=16, n_layers=1, n_heads=2, mlp_hidden=[16], lstm_hidden=16, memory="none")
     actor, critic = build_actor_critic(model, (SIZE, SIZE), 2)
     env = ExplorationEnv(tiny_maps, tiny_world(max_time_s=2.0), seed=0)
     env = TransformedEnv(env, Compose(InitTracker()))

@@ -75,5 +75,5 @@ def test_slices_stay_inside_one_fragment():
 
 @pytest.mark.parametrize("sampling", ["bad"])
 def test_unknown_sampling_is_named(sampling):
-    with pytest.raises(ValueError, match="trainer.slice_sampling"):
+    with pytest.raises(ValueError, match="algo.slice_sampling"):
         make_replay_buffer(16, 8, 4, (4, 4), sampling=sampling)

@@ -67,9 +67,10 @@ def _assert_same_run(a: pathlib.Path, b: pathlib.Path) -> None:
     counters = ("episodes", "frames", "updates", "rounds")
     assert [ca["counters"][k] for k in counters] == [cb["counters"][k] for k in counters]
     assert ca["counters"]["episodes"] == EPISODES
-    for part in ("loss", "optim", "replay", "losses", "best", "log_rows"):
+    assert {"loss", "optim", "replay", "sampler_rng"} <= set(ca["learner"])  # weights, Adam, replay, its rng
+    for part in ("learner", "losses", "best", "log_rows", "held_out"):
         assert same(ca[part], cb[part]), part
-    assert same(ca["rng"], cb["rng"]), "the learner's, the replay's and every worker's random states"
+    assert same(ca["rng"], cb["rng"]), "the learner process's and every worker's random states"
 
 
 @pytest.mark.slow

@@ -278,7 +278,7 @@ def test_tiny_run_end_to_end(tmp_path, extensions, tiny_cfg):
     first = load_checkpoint(out / "checkpoints" / "ep0000002.pt")
     k = next(k for k in ckpt["actor"] if k.endswith("weight"))
     assert not torch.equal(ckpt["actor"][k], first["actor"][k]), "parameters must change while training"
-    travel = [v for k, v in ckpt["loss"].items()
+    travel = [v for k, v in ckpt["learner"]["loss"].items()
               if k.startswith("value_network_params") and "linear_travel" in k]
     assert len(travel) == (2 if extensions else 0)  # one per robot's critic
     assert all((w != 0).any() for w in travel), "the linear travel weights start at 0 and must learn"
@@ -374,8 +374,8 @@ def test_small_preset_builds_with_its_extensions(compose_cfg):
 
 
 def test_bad_training_config_is_named(tiny_cfg):
-    with pytest.raises(ValueError, match="trainer.slice_len"):
-        Trainer(tiny_cfg("unused", "trainer.slice_len=3"), pathlib.Path("unused"))
+    with pytest.raises(ValueError, match="algo.slice_len"):
+        Trainer(tiny_cfg("unused", "algo.slice_len=3"), pathlib.Path("unused"))
     with pytest.raises(ValueError, match="model.encoder"):
         Trainer(tiny_cfg("unused", "model.encoder=mlp"), pathlib.Path("unused"))
     with pytest.raises(ValueError, match="model.head.skip_distance_scale"):

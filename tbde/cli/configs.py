@@ -10,14 +10,16 @@ from __future__ import annotations
 import pathlib
 
 from hydra.core.config_store import ConfigStore
+from omegaconf import OmegaConf
 
 from tbde.config import ConfigError
 from tbde.evaluation.config import EvalConfig, ExploreConfig, ProtocolConfig
 from tbde.evaluation.sim_run_config import SimRunConfig
 from tbde.methods.config import METHODS, method_schema
-from tbde.modules.config import ModelConfig
-from tbde.objectives.config import AlgoConfig, MADDPGConfig, PPOConfig
+from tbde.modules.config import CandidatesConfig, DMEDRLConfig, ModelConfig, TBDENetConfig
+from tbde.objectives.config import AlgoConfig
 from tbde.training.config import CollectorConfig, LoggerConfig, TrainConfig, TrainerConfig
+from tbde.training.registry import OBJECTIVES
 from tbde.world.config import WorldConfig
 
 #: an absolute path (hydra.main takes it as is), inside the installed package: editable or wheel alike
@@ -26,15 +28,21 @@ CONFIG_DIR = str(pathlib.Path(__file__).resolve().parents[1] / "configs")
 
 def register() -> None:
     cs = ConfigStore.instance()
-    # the algo node is the base type, so algo=maddpg or algo=ppo can be merged into it
-    cs.store(name="train_schema", node=TrainConfig(algo=AlgoConfig()))
+    # the algo and model nodes are their base types, so that any objective's and any model's config can
+    # be merged into them (a TrainConfig instance would check them: the schema is built from the class)
+    train = OmegaConf.structured(TrainConfig)
+    train.algo, train.model = OmegaConf.structured(AlgoConfig), OmegaConf.structured(ModelConfig)
+    cs.store(name="train_schema", node=train)
     cs.store(name="eval_schema", node=EvalConfig)
     cs.store(name="explore_schema", node=ExploreConfig)
     cs.store(name="sim_schema", node=SimRunConfig)
     cs.store(group="env", name="default", node=WorldConfig)
-    cs.store(group="model", name="tbde", node=ModelConfig)
-    cs.store(group="algo", name="maddpg", node=MADDPGConfig)
-    cs.store(group="algo", name="ppo", node=PPOConfig)
+    # one schema per model; model=cnn is tbde on the CNN encoder (configs/model/cnn.yaml)
+    for name, model in (("tbde", TBDENetConfig), ("dme_drl", DMEDRLConfig),
+                        ("tbde_candidates", CandidatesConfig)):
+        cs.store(group="model", name=name, node=model)
+    for name, entry in OBJECTIVES.items():  # every registered objective (tbde.training.registry)
+        cs.store(group="algo", name=name, node=entry.config)
     cs.store(group="trainer", name="default", node=TrainerConfig)
     cs.store(group="collector", name="default", node=CollectorConfig)
     cs.store(group="logger", name="wandb", node=LoggerConfig)

@@ -1,9 +1,11 @@
-"""`tbde-train`: TBDE-Net trained with MADDPG (Hydra entry point; the loop is `tbde.training.trainer`)."""
+"""`tbde-train`: a policy trained by a registered objective, MADDPG by default (Hydra entry point; the loop
+is `tbde.training.trainer`, the objectives `tbde.training.registry`)."""
 
 from __future__ import annotations
 
 import json
 import pathlib
+import sys
 
 import hydra
 from hydra import compose
@@ -14,8 +16,9 @@ from omegaconf import DictConfig, OmegaConf
 from tbde.cli.command import check_writable, default_run_folder, interrupted, owned_folder, refuse
 from tbde.cli.configs import CONFIG_DIR
 from tbde.modules.checkpoint import load_checkpoint
+from tbde.modules.config import ModelConfig
 from tbde.training.checkpoints import resolve_resume, run_folder
-from tbde.training.config import TrainConfig
+from tbde.training.config import TrainConfig, check_moved_keys, upgrade_config
 from tbde.training.resume import leaves, resumed_settings
 from tbde.training.trainer import TrainingError, train
 from tbde.world.budget import check_world_memory
@@ -62,16 +65,28 @@ def resumed_config(cfg: DictConfig) -> tuple[TrainConfig, dict]:
                          "use init= to start a new run from its actor)")
     overrides = list(HydraConfig.get().overrides.task)
     requested = OmegaConf.to_container(cfg, resolve=True)
+    saved = upgrade_config(saved)  # a run from before MADDPG's settings moved to algo, models got classes
     run, changes = resumed_settings(saved, requested, _explicit_keys(cfg, overrides), list(cfg.allow_changes))
     algo = run.get("algo", {}).get("name", "maddpg")
     schema = compose(config_name="train", overrides=[f"algo={algo}"])  # typed for the run's objective
     schema.algo = OmegaConf.merge(schema.algo, run["algo"])
-    merged = OmegaConf.merge(schema, {k: v for k, v in run.items() if k != "algo"})
+    schema.model = OmegaConf.structured(ModelConfig.from_dict(run["model"]))  # its model's own class
+    merged = OmegaConf.merge(schema, {k: v for k, v in run.items() if k not in ("algo", "model")})
     return to_train_config(merged), changes
 
 
+def main() -> None:
+    """``tbde-train``: a moved setting (``trainer.batch_size=``...) is refused naming its new key first
+    (Hydra would only say it is not in the schema); then Hydra composes the config."""
+    try:
+        check_moved_keys(sys.argv[1:])
+    except ValueError as err:
+        refuse(COMMAND, err)
+    _main()
+
+
 @hydra.main(config_path=CONFIG_DIR, config_name="train", version_base="1.3")
-def main(cfg: DictConfig) -> None:
+def _main(cfg: DictConfig) -> None:
     out = None
     try:
         typed, changes = resumed_config(cfg) if cfg.resume else (to_train_config(cfg), {})

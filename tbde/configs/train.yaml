@@ -16,6 +16,10 @@ defaults:
   - logger: wandb
   - _self_
   - preset: null
+  # a preset's settings for one model or one objective only (their classes refuse each other's keys):
+  # preset_model/<preset>_<model>.yaml, preset_algo/<preset>_<algo>.yaml, where the preset has them
+  - optional preset_model: ${preset}_${model}
+  - optional preset_algo: ${preset}_${algo}
   - override hydra/job_logging: none
   - override hydra/hydra_logging: none
 

@@ -197,12 +197,18 @@ def make_candidate_value(d_model: int = 64, n_heads: int = 4, n_layers: int = 2,
 
 def make_candidate_actor_critic(d_model: int = 64, n_heads: int = 4, n_layers: int = 2, grid: int = 8,
                                 hidden: int = 128):
-    """(actor, critic) as TorchRL modules: a ProbabilisticActor (masked categorical over the
-    candidate cells; argmax under DETERMINISTIC) and a TensorDictModule writing each robot's Q."""
+    """(actor, critic) as TorchRL modules: `make_candidate_actor` and `make_candidate_critic`."""
+    actor = make_candidate_actor(d_model, n_heads, n_layers, grid, hidden)
+    return actor, make_candidate_critic(d_model, n_heads, n_layers, grid, hidden)
+
+
+def make_candidate_actor(d_model: int = 64, n_heads: int = 4, n_layers: int = 2, grid: int = 8,
+                         hidden: int = 128) -> ProbabilisticActor:
+    """A ProbabilisticActor: a masked categorical over the candidate cells (argmax under DETERMINISTIC)."""
     net = CandidatePolicyNet(d_model, n_heads, n_layers, grid, hidden)
     obs = [keys.LOCAL_MAP, keys.CELL, keys.TEAMMATE_CELL, keys.CANDIDATE_FEATURES, keys.CANDIDATE_CELLS,
            keys.CANDIDATE_MASK]
-    actor = ProbabilisticActor(
+    return ProbabilisticActor(
         TensorDictModule(net, in_keys=obs, out_keys=[keys.LOGITS, keys.CANDIDATE_ACTION_MASK]),
         in_keys={"logits": keys.LOGITS, "mask": keys.CANDIDATE_ACTION_MASK},
         out_keys=[keys.ACTION],
@@ -211,10 +217,14 @@ def make_candidate_actor_critic(d_model: int = 64, n_heads: int = 4, n_layers: i
         return_log_prob=True,  # PPO's importance ratios need the behaviour policy's log-probability
         default_interaction_type=InteractionType.RANDOM,
     )
-    critic = TensorDictModule(
+
+
+def make_candidate_critic(d_model: int = 64, n_heads: int = 4, n_layers: int = 2, grid: int = 8,
+                          hidden: int = 128) -> TensorDictModule:
+    """MADDPG's centralised critic as a TensorDictModule writing each robot's Q."""
+    return TensorDictModule(
         CandidateCritic(d_model, n_heads, n_layers, grid, hidden),
         in_keys=[keys.GLOBAL_MAP, keys.STATE_CELLS, keys.CANDIDATE_FEATURES, keys.CANDIDATE_CELLS,
                  keys.CANDIDATE_MASK, keys.ACTION],
         out_keys=[keys.STATE_ACTION_VALUE],
     )
-    return actor, critic

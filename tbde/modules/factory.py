@@ -1,4 +1,8 @@
-"""Build TBDE-Net's actor and critic from a `ModelConfig` (``model=`` in Hydra)."""
+"""Build a model's actor and critics from its config (``model=`` in Hydra: `tbde.modules.config`).
+
+`build_actor` is the policy alone; an objective builds the critic it trains: `build_critic` (MADDPG's
+centralised Q) or `build_value` (PPO's V). `build_actor_critic` is both, in that order.
+"""
 
 from __future__ import annotations
 
@@ -7,8 +11,13 @@ from collections.abc import Mapping
 from tbde.envs.keys import ACTION_MASK, CANDIDATE_ACTION_MASK, DIRECTION_ACTION_MASK
 from tbde.envs.schema import EnvOptions
 from tbde.modules.agents import AgentStack
-from tbde.modules.candidates import CandidatePolicyNet, make_candidate_actor_critic, make_candidate_value
-from tbde.modules.config import ModelConfig
+from tbde.modules.candidates import (
+    CandidatePolicyNet,
+    make_candidate_actor,
+    make_candidate_critic,
+    make_candidate_value,
+)
+from tbde.modules.config import CandidatesConfig, DMEDRLConfig, MapNetConfig, ModelConfig, TBDENetConfig
 from tbde.modules.critic import make_critic
 from tbde.modules.directions import DirectionHead
 from tbde.modules.mfe import TransformerMFE
@@ -16,11 +25,16 @@ from tbde.modules.policy import make_policy
 
 
 def model_config(cfg: ModelConfig | Mapping) -> ModelConfig:
-    """A ModelConfig from itself or a plain mapping (a checkpoint's ``model``), validated."""
-    return cfg if isinstance(cfg, ModelConfig) else ModelConfig.from_dict(dict(cfg))
+    """The model's config from itself or a plain mapping (a checkpoint's ``model``), validated."""
+    if isinstance(cfg, ModelConfig):
+        if cfg.HEAD is None:
+            raise TypeError("ModelConfig is the base of the model configs: build a TBDENetConfig, "
+                            "DMEDRLConfig or CandidatesConfig (or ModelConfig.from_dict)")
+        return cfg
+    return ModelConfig.from_dict(dict(cfg))
 
 
-def _encoder_kwargs(cfg: ModelConfig) -> dict:
+def _encoder_kwargs(cfg: MapNetConfig) -> dict:
     if cfg.encoder == "cnn":
         return {"d_model": cfg.d_model, "channels": tuple(cfg.cnn.channels), "pooled": int(cfg.cnn.pooled),
                 "downsample": int(cfg.cnn.downsample)}
@@ -28,59 +42,72 @@ def _encoder_kwargs(cfg: ModelConfig) -> dict:
             "pool": cfg.pool}
 
 
-def build_actor_critic(cfg: ModelConfig | Mapping, map_shape: tuple[int, int], n_agents: int):
-    """(actor, critic) for a team of ``n_agents`` on ``map_shape`` maps, sized by ``cfg``. The actor
-    carries the model's `env_options` (``declared_env_options(actor)``)."""
+def _candidate_sizes(cfg: CandidatesConfig) -> tuple:
+    return cfg.d_model, cfg.n_heads, cfg.n_layers, cfg.grid, cfg.mlp_hidden[0]
+
+
+def build_actor(cfg: ModelConfig | Mapping, map_shape: tuple[int, int], n_agents: int):
+    """The policy for a team of ``n_agents`` on ``map_shape`` maps, sized by ``cfg``; it carries the
+    model's `env_options` (``declared_env_options(actor)``)."""
     options = env_options(cfg)  # from the raw mapping: an old checkpoint's turns default differs
-    actor, critic = _build(model_config(cfg), map_shape, n_agents)
+    m = model_config(cfg)
+    if isinstance(m, CandidatesConfig):
+        actor = make_candidate_actor(*_candidate_sizes(m))
+    else:
+        head_kwargs = {}
+        if isinstance(m, TBDENetConfig):
+            h = m.head
+            head_kwargs = {"seed_shape": tuple(h.seed_shape), "deconv_channels": tuple(h.deconv_channels),
+                           "skip": h.skip, "skip_distance_scale": h.skip_distance_scale}
+        actor = make_policy(
+            map_size=tuple(map_shape),
+            encoder=m.encoder,
+            memory=m.memory,
+            mlp_hidden=tuple(m.mlp_hidden),
+            lstm_hidden=m.lstm_hidden,
+            n_agents=n_agents,
+            share_params=m.share_params,
+            head_kwargs=head_kwargs,
+            distances=m.distances,
+            action_head=m.action_head,
+            sectors=m.sectors if isinstance(m, DMEDRLConfig) else 8,
+            **_encoder_kwargs(m),
+        )
     actor.env_options = options
-    return actor, critic
+    return actor
 
 
-def _build(cfg: ModelConfig, map_shape: tuple[int, int], n_agents: int):
-    if cfg.action_head == "candidates":
-        return make_candidate_actor_critic(cfg.d_model, cfg.n_heads, cfg.n_layers, cfg.grid,
-                                           cfg.mlp_hidden[0])
-    enc = _encoder_kwargs(cfg)
-    head = cfg.head
-    head_kwargs = {"seed_shape": tuple(head.seed_shape), "deconv_channels": tuple(head.deconv_channels),
-                   "skip": head.skip, "skip_distance_scale": head.skip_distance_scale}
-    actor = make_policy(
+def build_critic(cfg: ModelConfig | Mapping, map_shape: tuple[int, int], n_agents: int):
+    """MADDPG's centralised critic Q_i(s, a_1..a_n) for the model (`build_actor`'s team and maps)."""
+    m = model_config(cfg)
+    if isinstance(m, CandidatesConfig):
+        return make_candidate_critic(*_candidate_sizes(m))
+    return make_critic(
         map_size=tuple(map_shape),
-        encoder=cfg.encoder,
-        memory=cfg.memory,
-        mlp_hidden=tuple(cfg.mlp_hidden),
-        lstm_hidden=cfg.lstm_hidden,
+        encoder=m.encoder,
         n_agents=n_agents,
-        share_params=cfg.share_params,
-        head_kwargs=head_kwargs,
-        distances=cfg.distances,
-        action_head=cfg.action_head,
-        sectors=cfg.sectors,
-        **enc,
+        share_params=m.share_params,
+        mlp_hidden=tuple(m.critic.mlp_hidden),
+        head_hidden=tuple(m.critic.head_hidden),
+        action_features=m.critic.action_features,
+        linear_travel=m.critic.linear_travel,
+        distances=m.distances,
+        **_encoder_kwargs(m),
     )
-    critic = make_critic(
-        map_size=tuple(map_shape),
-        encoder=cfg.encoder,
-        n_agents=n_agents,
-        share_params=cfg.share_params,
-        mlp_hidden=tuple(cfg.critic.mlp_hidden),
-        head_hidden=tuple(cfg.critic.head_hidden),
-        action_features=cfg.critic.action_features,
-        linear_travel=cfg.critic.linear_travel,
-        distances=cfg.distances,
-        **enc,
-    )
-    return actor, critic
+
+
+def build_actor_critic(cfg: ModelConfig | Mapping, map_shape: tuple[int, int], n_agents: int):
+    """(actor, critic): `build_actor` then `build_critic` (MADDPG's Q)."""
+    return build_actor(cfg, map_shape, n_agents), build_critic(cfg, map_shape, n_agents)
 
 
 def build_value(cfg: ModelConfig | Mapping):
     """PPO's centralised value critic V(s) per robot (the candidate model only, sized like its actor)."""
-    cfg = model_config(cfg)
-    if cfg.action_head != "candidates":
+    m = model_config(cfg)
+    if not isinstance(m, CandidatesConfig):
         raise ValueError("algo=ppo needs model.action_head=candidates (model=tbde_candidates); "
-                         f"model.action_head={cfg.action_head!r} trains with algo=maddpg")
-    return make_candidate_value(cfg.d_model, cfg.n_heads, cfg.n_layers, cfg.grid, cfg.mlp_hidden[0])
+                         f"model.action_head={m.action_head!r} trains with algo=maddpg")
+    return make_candidate_value(*_candidate_sizes(m))
 
 
 def env_options(cfg: ModelConfig | Mapping) -> EnvOptions:

@@ -1,12 +1,12 @@
-"""The algorithm's schemas (``algo=maddpg`` | ``algo=ppo``): the loss, its targets and its optimisers.
+"""The objectives' schemas (the ``algo=`` group): the loss, its targets, its optimisers and its data.
 
-`AlgoConfig` holds what every objective has (the name, the learning rates, gamma, the gradient
-clip, the reward scale); `MADDPGConfig` (Table 1 of the paper: Adam, lr 1e-3) and `PPOConfig`
-(TorchRL's ``ClipPPOLoss`` with GAE) extend it, so Hydra swaps one for the other and refuses a key
-the chosen one does not have. What the trainer does with the algorithm (batch, replay, updates
-per batch, warm-up, budget) is `tbde.training.config.TrainerConfig`.
+`AlgoConfig` holds what every objective has (the name, the learning rates, gamma, the gradient clip,
+the reward scale); `MADDPGConfig` (Table 1 of the paper: Adam, lr 1e-3, its trajectory replay) and
+`PPOConfig` (TorchRL's ``ClipPPOLoss`` with GAE, its epochs over each batch) extend it, so Hydra swaps
+one for the other and refuses a key the chosen one does not have. An objective is registered by name
+with its config and its learner in `tbde.training.registry` (``algo=<name>``); what the trainer does
+whatever the objective (budget, warm start) is `tbde.training.config.TrainerConfig`.
 """
-
 from __future__ import annotations
 
 import math
@@ -17,14 +17,12 @@ from tbde.config import need, one_of
 DISCOUNTS = ("step", "time")
 LOSS_FUNCTIONS = ("l2", "smooth_l1")
 VALUE_ESTIMATORS = ("td0", "td_lambda")
-
-
-OBJECTIVES = ("maddpg", "ppo")
+SLICE_SAMPLINGS = ("uniform", "torchrl")
 
 
 @dataclass
 class AlgoConfig:
-    """What every objective has; ``name`` picks the objective (`OBJECTIVES`)."""
+    """What every objective has; ``name`` picks the objective (`tbde.training.registry.OBJECTIVES`)."""
 
     name: str = "maddpg"
     lr_actor: float = 1.0e-3
@@ -36,7 +34,6 @@ class AlgoConfig:
     reward_scale: float = 0.01
 
     def __post_init__(self):
-        one_of("algo.name", self.name, OBJECTIVES)
         for key in ("lr_actor", "lr_critic", "reward_scale"):
             value = getattr(self, key)
             need(value > 0 and math.isfinite(value), f"algo.{key}", "a finite number > 0", value)
@@ -47,7 +44,9 @@ class AlgoConfig:
 
 @dataclass
 class MADDPGConfig(AlgoConfig):
-    """MADDPG (`tbde.objectives.maddpg`); lmbda is used by value_estimator=td_lambda only."""
+    """MADDPG (`tbde.objectives.maddpg`) over a trajectory replay (`tbde.training.replay`): every
+    collected batch goes into the buffer, then ``updates_per_batch`` updates each sample
+    ``batch_size / slice_len`` slices of ``slice_len`` steps. lmbda: for value_estimator=td_lambda only."""
 
     name: str = "maddpg"
     value_estimator: str = "td0"  # td0: TorchRL TD0Estimator | td_lambda: TDLambdaEstimator over the slice
@@ -57,6 +56,14 @@ class MADDPGConfig(AlgoConfig):
     gumbel_tau: float = 1.0  # straight-through Gumbel-softmax temperature
     logit_reg: float = 1.0e-3
     loss_function: str = "l2"  # l2 | smooth_l1
+    batch_size: int = 64  # transitions per update: batch_size / slice_len slices of slice_len steps
+    slice_len: int = 8  # LSTM sequences sampled by the SliceSampler
+    # uniform: every stored step as likely (tbde.training.replay.UniformSliceSampler) | torchrl:
+    # TorchRL's SliceSampler (draws fragments uniformly: short ones and fragment ends are not)
+    slice_sampling: str = "uniform"
+    buffer_size: int = 10000  # Table 1
+    warmup_transitions: int = 512  # no update before the buffer holds this many
+    updates_per_batch: int = 4  # gradient steps per collected batch
 
     def __post_init__(self):
         super().__post_init__()
@@ -67,6 +74,14 @@ class MADDPGConfig(AlgoConfig):
         one_of("algo.value_estimator", self.value_estimator, VALUE_ESTIMATORS)
         one_of("algo.discount", self.discount, DISCOUNTS)
         one_of("algo.loss_function", self.loss_function, LOSS_FUNCTIONS)
+        need(self.batch_size >= 1, "algo.batch_size", ">= 1", self.batch_size)
+        need(1 <= self.slice_len <= self.batch_size and self.batch_size % self.slice_len == 0,
+             "algo.slice_len", f"a divisor of algo.batch_size ({self.batch_size})", self.slice_len)
+        one_of("algo.slice_sampling", self.slice_sampling, SLICE_SAMPLINGS)
+        need(self.buffer_size >= self.batch_size, "algo.buffer_size",
+             f">= algo.batch_size ({self.batch_size})", self.buffer_size)
+        need(self.warmup_transitions >= 0, "algo.warmup_transitions", ">= 0", self.warmup_transitions)
+        need(self.updates_per_batch >= 0, "algo.updates_per_batch", ">= 0", self.updates_per_batch)
 
 
 @dataclass
@@ -74,9 +89,9 @@ class PPOConfig(AlgoConfig):
     """PPO (TorchRL's ``ClipPPOLoss``) with GAE advantages from a centralised value critic that may
     see privileged state (the server's map, every robot, the true coverage); actors never do.
     Each collected batch (``collector.frames_per_batch``) is used for ``epochs`` passes of
-    ``minibatch_size`` transitions, then dropped: the trainer's replay settings (buffer_size,
-    batch_size, slice_len, warmup_transitions, updates_per_batch) are MADDPG's and unused here;
-    ``trainer.actor_warmup_updates`` counts minibatch updates. gamma is per env step; with
+    ``minibatch_size`` transitions, then dropped (no replay); ``trainer.actor_warmup_updates`` counts
+    minibatch updates. Advantages are normalised per minibatch over every robot together (one team
+    reward, one shared actor). gamma is per env step; with
     decisions in turn a step is one robot's turn (the turns before the world runs have reward 0)."""
 
     name: str = "ppo"

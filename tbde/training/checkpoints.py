@@ -1,11 +1,17 @@
 """What a training checkpoint holds and how a run is restored from one.
 
 The file format itself (atomic save, format check, compatibility) is `tbde.modules.checkpoint`;
-here: the trainer's payload (weights online and target, optimisers, counters, the best
-evaluation, the baselines' evaluation episodes, the rows the run logs hold, every RNG state of
-the learner and of each collector worker, the replay buffer), restoring it, ``last.pt`` (a hard
-link to the newest checkpoint, so it never dangles and costs no copy), the run folder ``resume=``
-may name, and pruning the periodic ones.
+here: the trainer's payload, written from its state objects (each with ``state_dict()`` /
+``load_state_dict()``), and restoring them; ``last.pt`` (a hard link to the newest checkpoint, so it
+never dangles and costs no copy), the run folder ``resume=`` may name, and pruning the periodic ones.
+
+A payload: the run's config; the policy (``model``, ``n_agents``, ``map_shape``, ``actor``: what
+`load_policy` and `export_policy` read); the trainer's `Progress` at the top level (``counters``,
+``best``, ``losses``, ``last_eval_episode``); ``learner`` (the objective's weights online and target,
+its optimisers, its replay buffer and sampler state); ``held_out`` (the baselines' evaluation episodes);
+``log_rows`` (the rows the run logs hold); ``rng`` (`RandomStreams`: the learner process's random
+states and each collector worker's). Checkpoints written before the state objects (flat ``loss``,
+``optim``, ``replay``, ``nf_eval``, ``rf_eval``, ``rng.replay``) are read through `upgrade_checkpoint`.
 """
 
 from __future__ import annotations
@@ -13,113 +19,57 @@ from __future__ import annotations
 import dataclasses
 import os
 import pathlib
-import random
 import re
 import shutil
 
-import numpy as np
-import torch
-
 from tbde.modules.checkpoint import CheckpointError, check_compatible, load_checkpoint
-from tbde.world.types import EpisodeMetrics
 
 LAST = "last.pt"
 
 
-def learned_state(loss) -> dict:
-    """The loss module's weights (online and target): its ``*_params``, not the constants that
-    come from the config (the value estimator's, PPO's clip and coefficients)."""
-    return {k: v for k, v in loss.state_dict().items() if k.split(".", 1)[0].endswith("_params")}
-
-
 def payload(trainer, replay: bool = True) -> dict:
     """Everything a resumed run needs; ``replay``: with the replay buffer (if the config keeps it)."""
-    out = {
-        "config": dataclasses.asdict(trainer.cfg),
-        "model": dataclasses.asdict(trainer.cfg.model),
+    cfg = trainer.cfg
+    return {
+        "config": dataclasses.asdict(cfg),
+        "model": dataclasses.asdict(cfg.model),
         "n_agents": trainer.n,
         "map_shape": list(trainer.map_shape),
-        "loss": learned_state(trainer.loss),
         "actor": trainer.actor.state_dict(),
-        "optim": {"actor": trainer.opt_actor.state_dict(), "critic": trainer.opt_critic.state_dict()},
-        "counters": dict(trainer.counters),
-        "best": dict(trainer.best),
-        "nf_eval": metrics_state(trainer.held_out.nearest),
-        "rf_eval": metrics_state(trainer.held_out.random),
-        "losses": dict(trainer.losses),
-        "last_eval_episode": trainer.last_eval_episode,
+        **trainer.progress.state_dict(),
+        "learner": trainer.learner.state_dict(data=replay and cfg.checkpoint.replay_buffer),
+        "held_out": trainer.held_out.state_dict(),
         "log_rows": dict(trainer.log.rows),
-        "rng": {
-            "torch": torch.get_rng_state(),
-            "python": random.getstate(),
-            "replay": None if _replay_rng(trainer) is None else _replay_rng(trainer).get_state(),
-            "env": trainer.env_states,  # per worker: {"env": numpy state, "torch": its process's}
-        },
+        "rng": trainer.streams.state_dict(),
     }
-    if replay and trainer.cfg.checkpoint.replay_buffer and trainer.learner.keeps_replay:
-        out["replay"] = trainer.replay.state_dict()
+
+
+def upgrade_checkpoint(ckpt: dict) -> dict:
+    """A checkpoint in today's layout: one written before the state objects kept the learner's parts,
+    the baselines' episodes and the replay sampler's state flat; they are gathered as those objects
+    read them. A current checkpoint comes back as it is."""
+    if "learner" in ckpt:
+        return ckpt
+    out = dict(ckpt)
+    rng = dict(out["rng"])
+    learner = {"loss": out.pop("loss"), "optim": out.pop("optim"), "sampler_rng": rng.pop("replay", None)}
+    if "replay" in out:
+        learner["replay"] = out.pop("replay")
+    out.update(learner=learner, rng=rng,
+               held_out={"nearest": out.pop("nf_eval", None), "random": out.pop("rf_eval", None)})
     return out
 
 
-def metrics_state(episodes: list[EpisodeMetrics] | None) -> list[dict] | None:
-    """Episodes as plain data (a checkpoint holds tensors and plain data only: it loads weights_only)."""
-    if episodes is None:
-        return None
-    return [{k: v.tolist() if isinstance(v, np.ndarray) else v for k, v in dataclasses.asdict(m).items()}
-            for m in episodes]
-
-
-def metrics_from_state(saved: list[dict] | None) -> list[EpisodeMetrics] | None:
-    if saved is None:
-        return None
-    arrays = ("progress_t", "progress_coverage")
-    return [EpisodeMetrics(**{k: np.asarray(v, dtype=np.float64) if k in arrays else v for k, v in m.items()})
-            for m in saved]
-
-
-def worker_states(saved) -> list[dict] | None:
-    """The checkpoint's per-worker states (older checkpoints saved the env's numpy state alone)."""
-    if saved is None:
-        return None
-    return [s if s is None or "env" in s else {"env": s, "torch": None} for s in saved]
-
-
 def restore(trainer, ckpt: dict, source: str) -> None:
-    """Load ``ckpt`` into the trainer's parts; raises CheckpointError if the weights do not fit."""
+    """Load ``ckpt`` into the trainer's state objects; raises CheckpointError if the weights do not fit."""
+    ckpt = upgrade_checkpoint(ckpt)
     try:
-        missing, unexpected = trainer.loss.load_state_dict(ckpt["loss"], strict=False)
-        missing = [k for k in missing if k.split(".", 1)[0].endswith("_params")]
-        if missing or unexpected:
-            raise RuntimeError(f"missing keys {missing[:5]}, unexpected keys {unexpected[:5]}")
-    except RuntimeError as err:
-        raise CheckpointError(f"checkpoint {source}: the weights do not fit this model: {err}") from err
-    trainer.opt_actor.load_state_dict(ckpt["optim"]["actor"])
-    trainer.opt_critic.load_state_dict(ckpt["optim"]["critic"])
-    trainer.counters.update(ckpt["counters"])
-    trainer.best.update(ckpt.get("best", {}))
-    trainer.held_out.nearest = metrics_from_state(ckpt.get("nf_eval"))
-    trainer.held_out.random = metrics_from_state(ckpt.get("rf_eval"))
-    trainer.losses = dict(ckpt.get("losses", {}))
-    trainer.last_eval_episode = ckpt.get("last_eval_episode")
-    rng = ckpt["rng"]
-    apply_rng(rng)
-    trainer.resume_rng = rng  # applied again once the collector is built (building it may draw)
-    trainer.env_states = worker_states(rng.get("env"))
-    if "replay" in ckpt:
-        trainer.replay.load_state_dict(ckpt["replay"])  # with a generator of its own
-    if rng.get("replay") is not None and _replay_rng(trainer) is not None:
-        _replay_rng(trainer).set_state(rng["replay"])
-
-
-def _replay_rng(trainer):
-    """The replay sampler's torch.Generator (loading a replay state replaces it)."""
-    return getattr(trainer.replay, "_rng", None)
-
-
-def apply_rng(rng: dict) -> None:
-    """The learner process's random states (torch, python) from a checkpoint."""
-    torch.set_rng_state(rng["torch"])
-    random.setstate(rng["python"])
+        trainer.learner.load_state_dict(ckpt["learner"])
+    except ValueError as err:
+        raise CheckpointError(f"checkpoint {source}: {err}") from err
+    trainer.progress.load_state_dict(ckpt)
+    trainer.held_out.load_state_dict(ckpt["held_out"])
+    trainer.streams.load_state_dict(ckpt["rng"])
 
 
 def init_actor(trainer, path: str) -> None:

@@ -7,13 +7,15 @@ lives here or in the part's own schema. Ranges are checked in ``__post_init__``.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, field
 
-from tbde.config import RayConfig, need, one_of, seed_field
+from tbde.config import ConfigError, RayConfig, need, one_of, seed_field
 from tbde.methods.registry import CLASSICAL_METHODS
-from tbde.modules.config import ModelConfig
+from tbde.modules.config import MODELS, ModelConfig, TBDENetConfig
 from tbde.objectives.config import AlgoConfig, MADDPGConfig
+from tbde.training.registry import objective_of
 from tbde.world.config import WorldConfig
 
 LOGGER_BACKENDS = ("wandb", "csv")
@@ -47,18 +49,12 @@ class WarmStartConfig:
 
 @dataclass
 class TrainerConfig:
-    """What the trainer does with the algorithm: replay, batches, updates, budget."""
+    """What the trainer does whatever the objective: the budget, the warm start, the critic's head start.
+    How an objective uses the data (MADDPG's replay and updates per batch, PPO's epochs) is its own
+    config's (``algo.*``)."""
 
     episodes: int = 20000  # the paper converges within 20,000 episodes (0: the warm start only)
     max_minutes: float | None = None  # wall-clock budget: stop (with a final checkpoint) when it is spent
-    batch_size: int = 64  # transitions per update: batch_size / slice_len slices of slice_len steps
-    slice_len: int = 8  # LSTM sequences sampled by the SliceSampler
-    # uniform: every stored step as likely (tbde.training.replay.UniformSliceSampler) | torchrl:
-    # TorchRL's SliceSampler (draws fragments uniformly: short ones and fragment ends are not)
-    slice_sampling: str = "uniform"
-    buffer_size: int = 10000  # Table 1
-    warmup_transitions: int = 512  # no update before the buffer holds this many
-    updates_per_batch: int = 4  # gradient steps per collected batch
     # critic-only updates first (a warm-started actor meets an untrained critic)
     actor_warmup_updates: int = 0
     warm_start: WarmStartConfig = field(default_factory=WarmStartConfig)
@@ -68,14 +64,6 @@ class TrainerConfig:
              ">= 1 (0 only with trainer.warm_start.episodes >= 1)", self.episodes)
         need(self.max_minutes is None or (self.max_minutes > 0 and math.isfinite(self.max_minutes)),
              "trainer.max_minutes", "> 0 or null", self.max_minutes)
-        need(self.batch_size >= 1, "trainer.batch_size", ">= 1", self.batch_size)
-        need(1 <= self.slice_len <= self.batch_size and self.batch_size % self.slice_len == 0,
-             "trainer.slice_len", f"a divisor of trainer.batch_size ({self.batch_size})", self.slice_len)
-        one_of("trainer.slice_sampling", self.slice_sampling, ("uniform", "torchrl"))
-        need(self.buffer_size >= self.batch_size, "trainer.buffer_size",
-             f">= trainer.batch_size ({self.batch_size})", self.buffer_size)
-        need(self.warmup_transitions >= 0, "trainer.warmup_transitions", ">= 0", self.warmup_transitions)
-        need(self.updates_per_batch >= 0, "trainer.updates_per_batch", ">= 0", self.updates_per_batch)
         need(self.actor_warmup_updates >= 0, "trainer.actor_warmup_updates", ">= 0",
              self.actor_warmup_updates)
 
@@ -174,8 +162,8 @@ class TrainConfig:
     allow_changes: list[str] = field(default_factory=list)
     progress: bool = True
     env: WorldConfig = field(default_factory=WorldConfig)
-    model: ModelConfig = field(default_factory=ModelConfig)
-    algo: AlgoConfig = field(default_factory=MADDPGConfig)  # algo=maddpg | algo=ppo
+    model: ModelConfig = field(default_factory=TBDENetConfig)  # model=tbde | cnn | dme_drl | tbde_candidates
+    algo: AlgoConfig = field(default_factory=MADDPGConfig)  # algo=maddpg | algo=ppo (training.registry)
     trainer: TrainerConfig = field(default_factory=TrainerConfig)
     collector: CollectorConfig = field(default_factory=CollectorConfig)
     ray: RayConfig = field(default_factory=RayConfig)  # collector=ray's cluster
@@ -191,7 +179,41 @@ class TrainConfig:
              self.allow_changes)
         need(self.device == "auto" or self.device == "cpu" or self.device.startswith("cuda"), "device",
              "auto, cpu, cuda or cuda:<index>", self.device)
+        objective_of(self.algo)  # a registered objective, with its own config class
+        need(self.model.HEAD is not None, "model", f"the config of one model ({sorted(MODELS)} heads)",
+             type(self.model).__name__)
         # a teacher's goal is rarely its sector's nearest target: cloning would drop most labels
         need(self.trainer.warm_start.episodes == 0 or self.model.action_head != "directions",
              "trainer.warm_start.episodes", "0 for model.action_head=directions (DME-DRL trains by MADDPG)",
              self.trainer.warm_start.episodes)
+
+
+#: settings that moved in issue 21 (MADDPG's replay and updates are its own config's): old key -> new key
+MOVED_KEYS = {f"trainer.{k}": f"algo.{k}" for k in (
+    "batch_size", "slice_len", "slice_sampling", "buffer_size", "warmup_transitions", "updates_per_batch")}
+
+
+def check_moved_keys(overrides) -> None:
+    """Refuse a command-line ``key=value`` whose key moved (`MOVED_KEYS`), naming the new key."""
+    for item in overrides:
+        key = item.partition("=")[0].lstrip("+~")
+        if key in MOVED_KEYS:
+            raise ConfigError(f"{key} is now {MOVED_KEYS[key]} (MADDPG's own setting, algo=maddpg; PPO has "
+                              f"algo.epochs and algo.minibatch_size): pass {MOVED_KEYS[key]}= instead")
+
+
+def upgrade_config(saved: dict) -> dict:
+    """A run's config as a checkpoint saved it, in today's layout: MADDPG's replay settings move from
+    ``trainer`` to ``algo`` (a run of another objective never read them: they go), and the model keeps
+    the fields of its own class (``ModelConfig.from_dict``). A current config comes back unchanged."""
+    run = copy.deepcopy(saved)
+    trainer, algo = run.get("trainer") or {}, run.setdefault("algo", {})
+    for old in MOVED_KEYS:
+        key = old.split(".", 1)[1]
+        if key in trainer:
+            value = trainer.pop(key)
+            if algo.get("name", "maddpg") == "maddpg":
+                algo.setdefault(key, value)
+    if isinstance(run.get("model"), dict):
+        run["model"] = ModelConfig.from_dict(run["model"]).to_dict()
+    return run

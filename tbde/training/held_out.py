@@ -3,6 +3,8 @@ held-out maps, with paired starts (the same map and start seed for every method)
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from tbde.methods import NearestFrontier, PolicyMethod, RandomFrontier
@@ -15,8 +17,8 @@ from tbde.world.world import EpisodeMetrics, ExplorationWorld
 class HeldOutEvaluation:
     """``evaluate(actor)`` -> mean time, distance, coverage of the greedy policy and the baselines.
 
-    The baselines' episodes never change, so they run once; ``baselines`` holds them (they go
-    into checkpoints so a resumed run does not redo them).
+    The baselines' episodes never change, so they run once; ``nearest`` and ``random`` hold them
+    (``state_dict()``: they go into checkpoints so a resumed run does not redo them).
     """
 
     def __init__(self, maps: list[GridMap], world: WorldConfig, start_seed: int, n_agents: int,
@@ -52,3 +54,26 @@ class HeldOutEvaluation:
             "coverage": float(np.mean([m.coverage for m in ours])),
             "completed": float(np.mean([m.completed for m in ours])),
         }
+
+    def state_dict(self) -> dict:
+        return {"nearest": metrics_state(self.nearest), "random": metrics_state(self.random)}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.nearest = metrics_from_state(state.get("nearest"))
+        self.random = metrics_from_state(state.get("random"))
+
+
+def metrics_state(episodes: list[EpisodeMetrics] | None) -> list[dict] | None:
+    """Episodes as plain data (a checkpoint holds tensors and plain data only: it loads weights_only)."""
+    if episodes is None:
+        return None
+    return [{k: v.tolist() if isinstance(v, np.ndarray) else v for k, v in dataclasses.asdict(m).items()}
+            for m in episodes]
+
+
+def metrics_from_state(saved: list[dict] | None) -> list[EpisodeMetrics] | None:
+    if saved is None:
+        return None
+    arrays = ("progress_t", "progress_coverage")
+    return [EpisodeMetrics(**{k: np.asarray(v, dtype=np.float64) if k in arrays else v for k, v in m.items()})
+            for m in saved]

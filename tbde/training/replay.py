@@ -37,6 +37,7 @@ from tbde.envs.keys import (
     TARGET_DISTANCE,
     TRAJ_IDS,
 )
+from tbde.objectives.config import SLICE_SAMPLINGS as SAMPLINGS
 
 #: Occupancy grids (0 unknown / 100 obstacle / 200 free) stored at 2 bits per cell.
 GRID_KEYS = [LOCAL_MAP, GLOBAL_MAP]
@@ -145,9 +146,6 @@ def mark_segments(data: TensorDictBase) -> TensorDictBase:
     return data.reshape(-1)
 
 
-SAMPLINGS = ("uniform", "torchrl")
-
-
 class UniformSliceSampler(SliceSampler):
     """A `SliceSampler` under which every stored step is equally likely to be sampled.
 
@@ -181,23 +179,26 @@ def make_replay_buffer(
     device="cpu",
     seed: int | None = None,
     sampling: str = "uniform",
+    generator: torch.Generator | None = None,
 ) -> TensorDictReplayBuffer:
     """``capacity`` transitions, batches of ``batch_size`` = slices of ``slice_len`` steps (B, T);
-    ``sampling``: ``"uniform"`` (`UniformSliceSampler`) or ``"torchrl"`` (TorchRL's `SliceSampler`)."""
+    ``sampling``: ``"uniform"`` (`UniformSliceSampler`) or ``"torchrl"`` (TorchRL's `SliceSampler`).
+    The slices are drawn with ``generator``, else a new one seeded ``seed``, else torch's global one
+    (``ReplayBuffer.set_rng`` gives the buffer another)."""
     if capacity < 1:
         raise ValueError(f"replay capacity must be >= 1, got {capacity}")
     if slice_len < 1 or batch_size < slice_len or batch_size % slice_len:
         raise ValueError(f"batch_size ({batch_size}) must be a positive multiple of slice_len ({slice_len})")
     if sampling not in SAMPLINGS:
-        raise ValueError(f"trainer.slice_sampling must be one of {SAMPLINGS}, got {sampling!r}")
+        raise ValueError(f"algo.slice_sampling must be one of {SAMPLINGS}, got {sampling!r}")
     sampler = (UniformSliceSampler if sampling == "uniform" else SliceSampler)(
         slice_len=slice_len,
         end_keys=[("next", "done"), SEGMENT_END],
         strict_length=False,
         output_layout="batch_time",
     )
-    gen = None
-    if seed is not None:
+    gen = generator
+    if gen is None and seed is not None:
         gen = torch.Generator()
         gen.manual_seed(seed)
     rb = TensorDictReplayBuffer(

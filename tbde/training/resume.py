@@ -15,6 +15,8 @@ import pathlib
 
 import yaml
 
+from tbde.training.config import MOVED_KEYS
+
 #: what a resume may change without asking: the budget, where the run writes and how it reports
 FREE = ("resume", "out", "progress", "allow_changes", "trainer.episodes", "trainer.max_minutes", "logger")
 
@@ -54,7 +56,9 @@ def resumed_settings(saved: dict, requested: dict, explicit: set[str], allowed) 
     known = set(want) | {k.rsplit(".", 1)[0] for k in want}
     unknown = [a for a in allowed if a not in known and not any(k.startswith(a + ".") for k in want)]
     if unknown:
-        raise ValueError(f"allow_changes: {unknown} are not settings of tbde-train (e.g. algo.lr_actor, env)")
+        moved = "".join(f"; {a} is now {MOVED_KEYS[a]}" for a in unknown if a in MOVED_KEYS)
+        raise ValueError(f"allow_changes: {unknown} are not settings of tbde-train (e.g. algo.lr_actor, env)"
+                         + moved)
     run = copy.deepcopy(saved)
     if requested.get("algo", {}).get("name") != saved.get("algo", {}).get("name") and "algo.name" in explicit:
         run["algo"] = copy.deepcopy(requested["algo"])  # another objective: its own settings

@@ -21,7 +21,6 @@ resumed from it (``resume=<run folder>``, after a ``kill -9``) repeats what this
 from __future__ import annotations
 
 import dataclasses
-import math
 import pathlib
 import random
 import time
@@ -34,15 +33,17 @@ from omegaconf import OmegaConf
 from tbde.envs.keys import DONE, EPISODE_REWARD, METRICS, TERMINATED, next_key
 from tbde.evaluation.store import claim_folder
 from tbde.modules.checkpoint import check_compatible, load_checkpoint, save_checkpoint
-from tbde.modules.factory import action_mask_key, build_actor_critic, env_options
+from tbde.modules.factory import action_mask_key, build_actor, env_options
 from tbde.training import checkpoints
 from tbde.training import collectors as coll
 from tbde.training.config import TrainConfig
 from tbde.training.held_out import HeldOutEvaluation
-from tbde.training.learners import TrainingError, make_learner
+from tbde.training.learners import TrainingError
 from tbde.training.learning_curve import plot_learning_curve
+from tbde.training.registry import make_learner
 from tbde.training.resume import record_resume
 from tbde.training.run_log import RunLog, read_csv
+from tbde.training.state import Progress, RandomStreams
 from tbde.training.warm_start import DAggerWarmStart
 from tbde.world.maps import random_map
 
@@ -91,34 +92,27 @@ class Trainer:
         eval_maps = [random_map(cfg.eval.map_seed + k, size=cfg.map_size) for k in range(cfg.eval.n_maps)]
         self.held_out = HeldOutEvaluation(eval_maps, cfg.env, cfg.eval.start_seed, self.n, self.map_shape,
                                           self.device)
-        self.actor, self.critic = build_actor_critic(cfg.model, self.map_shape, self.n)
-        self.actor.to(self.device)
-        self.critic.to(self.device)
-        self.learner = make_learner(cfg, self.actor, self.critic, self.map_shape, self.device)
-        # the learner's parts, as the checkpoints store them
-        self.loss, self.replay = self.learner.loss, self.learner.replay
-        self.opt_actor, self.opt_critic = self.learner.opt_actor, self.learner.opt_critic
-        self.counters = {"episodes": 0, "frames": 0, "updates": 0, "rounds": 0, "wall_s": 0.0}
-        self.best = {"time_s": math.inf, "episode": None}
-        self.env_states = None  # every collector worker's random states at the last checkpoint
-        self.resume_rng = None
-        self.losses: dict = {}
-        self.last_eval_episode = None
+        self.actor = build_actor(cfg.model, self.map_shape, self.n).to(self.device)
+        # the objective's learner (training.registry): its loss, its critic, optimisers and data
+        self.learner = make_learner(cfg, self.actor, self.map_shape, self.device)
+        self.progress = Progress()  # counters, best evaluation, last losses
+        self.streams = RandomStreams()  # this process's random states and every collector worker's
         self.ray = None
         resume = None
         if ckpt is not None:
             checkpoints.restore(self, ckpt, str(self.resume_path))
             source = checkpoints.run_folder(self.resume_path)
+            episodes = self.progress.counters["episodes"]
             if source == out.resolve():  # it goes on in its own folder
-                checkpoints.rewind(out / "checkpoints", self.resume_path, self.counters["episodes"])
+                checkpoints.rewind(out / "checkpoints", self.resume_path, episodes)
                 source = None
-            resume = {"episode": self.counters["episodes"], "rows": ckpt.get("log_rows"), "source": source}
+            resume = {"episode": episodes, "rows": ckpt.get("log_rows"), "source": source}
             checkpoints.clean_partial(out / "checkpoints")
         elif cfg.init:
             checkpoints.init_actor(self, cfg.init)
         self.log = RunLog(out, cfg.logger, cfg, resume)
         if ckpt is not None:  # what the run went on with, and from where: config.yaml is now that
-            record_resume(out, self.counters["episodes"], self.resume_path, changes or {})
+            record_resume(out, self.progress.counters["episodes"], self.resume_path, changes or {})
         OmegaConf.save(OmegaConf.structured(cfg), out / "config.yaml")
 
     def model_dict(self) -> dict:
@@ -128,24 +122,24 @@ class Trainer:
     def run(self) -> dict:
         t = self.cfg.trainer
         if t.episodes == 0:  # the warm start only
-            self.clock = _Clock(self.counters["wall_s"], t.max_minutes)
+            self.clock = _Clock(self.progress.counters["wall_s"], t.max_minutes)
             self.warm_start()
             if self.cfg.eval.every_episodes:
                 self.evaluate()
             return self.finish("warm_start")
-        if self.counters["episodes"] >= t.episodes:
-            raise ValueError(f"the checkpoint already has {self.counters['episodes']} episodes; raise "
-                             "trainer.episodes= above it to train on")
-        self.clock = _Clock(self.counters["wall_s"], t.max_minutes)
+        if self.progress.counters["episodes"] >= t.episodes:
+            raise ValueError(f"the checkpoint already has {self.progress.counters['episodes']} episodes; "
+                             "raise trainer.episodes= above it to train on")
+        self.clock = _Clock(self.progress.counters["wall_s"], t.max_minutes)
         self.recent = {"return": deque(maxlen=20), "time_s": deque(maxlen=20)}
-        bar = _progress(self.cfg.progress, t.episodes, self.counters["episodes"])
+        bar = _progress(self.cfg.progress, t.episodes, self.progress.counters["episodes"])
         stop, due = "episodes", False
         collector = None
         try:
             collector = self.start_collector()
-            if self.counters["episodes"] == 0:
+            if self.progress.counters["episodes"] == 0:
                 self.warm_start()
-            if self.cfg.eval.every_episodes and self.counters["episodes"] == 0:
+            if self.cfg.eval.every_episodes and self.progress.counters["episodes"] == 0:
                 self.evaluate()  # the untrained (or warm-started) greedy policy: the curve's starting point
             for batch in collector:
                 self.extend(batch)
@@ -156,9 +150,9 @@ class Trainer:
                     self.log_episode(step)
                     due = self.periodic_work() or due
                     _show(bar, self)
-                    if self.counters["episodes"] >= t.episodes:
+                    if self.progress.counters["episodes"] >= t.episodes:
                         break
-                if self.counters["episodes"] >= t.episodes:
+                if self.progress.counters["episodes"] >= t.episodes:
                     break
                 if due:
                     self.checkpoint(collector)
@@ -166,7 +160,7 @@ class Trainer:
                 if self.clock.spent():
                     stop = "max_minutes"
                     break
-            _, self.env_states = coll.snapshot(collector)
+            _, self.streams.workers = coll.snapshot(collector)
         finally:
             if collector is not None:
                 collector.shutdown()
@@ -188,13 +182,11 @@ class Trainer:
         factories = [coll.EnvFactory(self.train_maps, self.cfg.env, self.actor, self.n,
                                      coll.worker_seed(seed, w)) for w in range(c.workers)]
         collector = coll.make_collector(c, self.cfg.ray, factories, self.actor, self.device)
-        if self.resume_rng is not None:  # as right after the checkpoint in the run it continues
-            checkpoints.apply_rng(self.resume_rng)
-            states = list(self.env_states or [])[: c.workers]
+        if self.streams.reapply():  # resumed: as right after the checkpoint in the run it continues
+            states = list(self.streams.workers or [])[: c.workers]
             sd, _ = coll.snapshot(collector)
             coll.restart(collector, sd, states + [None] * (c.workers - len(states)))
             coll.sync_weights(collector, self.actor)
-            self.resume_rng = None
         return collector
 
     def warm_start(self) -> None:
@@ -208,31 +200,31 @@ class Trainer:
                                  ws.capacity, seed=self.cfg.seed, mask_key=action_mask_key(self.cfg.model),
                                  team_sizes=ws.team_sizes, progress=self.cfg.progress,
                                  turns=options.turns)
-        self.warm_start_report = dagger.run(self.actor, self.opt_actor, out_of_time=self.clock.spent)
+        self.warm_start_report = dagger.run(self.actor, self.learner.opt_actor, out_of_time=self.clock.spent)
         self.learner.after_warm_start()
 
     def extend(self, batch) -> None:
-        self.counters["frames"] += batch.numel()
+        self.progress.counters["frames"] += batch.numel()
         self.learner.extend(batch)
 
     def ready_to_update(self) -> bool:
         return self.learner.ready()
 
     def update_many(self, collector) -> None:
-        self.learner.updates = self.counters["updates"]
+        self.learner.updates = self.progress.counters["updates"]
         try:
-            self.losses = self.learner.update_round()
+            self.progress.losses = self.learner.update_round()
         except TrainingError as err:
-            raise TrainingError(f"{err} (episode {self.counters['episodes']}); the last good checkpoint "
-                                f"is kept in {self.out / 'checkpoints'}") from None
-        self.counters["updates"] = self.learner.updates
-        self.counters["rounds"] += 1
-        if self.counters["rounds"] % self.cfg.collector.weight_sync_every == 0:
+            raise TrainingError(f"{err} (episode {self.progress.counters['episodes']}); the last good "
+                                f"checkpoint is kept in {self.out / 'checkpoints'}") from None
+        self.progress.counters["updates"] = self.learner.updates
+        self.progress.counters["rounds"] += 1
+        if self.progress.counters["rounds"] % self.cfg.collector.weight_sync_every == 0:
             coll.sync_weights(collector, self.actor)
 
     def log_episode(self, step) -> None:
         """One train.csv row from the finished episode's last step."""
-        c = self.counters
+        c = self.progress.counters
         c["episodes"] += 1
         c["wall_s"] = self.clock.wall_s()
         ret = float(step.get(EPISODE_REWARD)[0, 0])
@@ -243,7 +235,7 @@ class Trainer:
             "time_s": float(m["time_s"]), "distance_m": float(m["distance_m"]),
             "coverage": float(m["coverage"]), "decisions": int(m["decisions"]),
             "completed": int(bool(step.get(TERMINATED))),
-            **{k: round(self.losses[k], 5) for k in LOSS_COLUMNS if k in self.losses},
+            **{k: round(self.progress.losses[k], 5) for k in LOSS_COLUMNS if k in self.progress.losses},
         }
         self.log.write("train", row)
         self.recent["return"].append(ret)
@@ -251,7 +243,7 @@ class Trainer:
 
     def periodic_work(self) -> bool:
         """The evaluation due at this episode; whether a checkpoint is due (at the batch's end)."""
-        ep = self.counters["episodes"]
+        ep = self.progress.counters["episodes"]
         every_eval, every_ckpt = self.cfg.eval.every_episodes, self.cfg.checkpoint.every_episodes
         if every_eval and ep % every_eval == 0:
             self.evaluate()
@@ -259,13 +251,13 @@ class Trainer:
 
     def checkpoint(self, collector) -> None:
         """ep<N>.pt and last.pt between two batches, then every worker starts a new episode."""
-        sd, self.env_states = coll.snapshot(collector)
+        sd, self.streams.workers = coll.snapshot(collector)
         self.save_periodic()
-        coll.restart(collector, sd, self.env_states)
+        coll.restart(collector, sd, self.streams.workers)
         coll.sync_weights(collector, self.actor)
 
     def save_periodic(self) -> pathlib.Path:
-        path = self.save(f"ep{self.counters['episodes']:07d}.pt")
+        path = self.save(f"ep{self.progress.counters['episodes']:07d}.pt")
         checkpoints.link_last(path)
         checkpoints.prune(self.out / "checkpoints", self.cfg.checkpoint.keep)
         return path
@@ -273,12 +265,12 @@ class Trainer:
     def evaluate(self) -> None:
         """The greedy policy on the held-out maps: an eval.csv row, best.pt when it is the best."""
         res = self.held_out.evaluate(self.actor)
-        ep = self.last_eval_episode = self.counters["episodes"]
-        self.log.write("eval", {"episode": ep, "updates": self.counters["updates"],
-                                "wall_s": round(self.counters["wall_s"], 2),
+        ep = self.progress.last_eval_episode = self.progress.counters["episodes"]
+        self.log.write("eval", {"episode": ep, "updates": self.progress.counters["updates"],
+                                "wall_s": round(self.progress.counters["wall_s"], 2),
                                 **{k: round(v, 4) for k, v in res.items()}})
-        if res["time_s"] < self.best["time_s"]:
-            self.best = {"time_s": res["time_s"], "episode": ep}
+        if res["time_s"] < self.progress.best["time_s"]:
+            self.progress.best = {"time_s": res["time_s"], "episode": ep}
             self.save("best.pt", replay=False)  # a model to keep, not a point to resume from
         plot_learning_curve(self.out)
 
@@ -286,8 +278,9 @@ class Trainer:
         return save_checkpoint(self.out / "checkpoints" / name, checkpoints.payload(self, replay))
 
     def finish(self, stop: str, due: bool = False) -> dict:
-        self.counters["wall_s"] = self.clock.wall_s()
-        if self.cfg.eval.every_episodes and self.last_eval_episode != self.counters["episodes"]:
+        p = self.progress
+        p.counters["wall_s"] = self.clock.wall_s()
+        if self.cfg.eval.every_episodes and p.last_eval_episode != p.counters["episodes"]:
             self.evaluate()
         last = self.out / "checkpoints" / checkpoints.LAST
         if due:
@@ -295,8 +288,8 @@ class Trainer:
         else:
             self.save(checkpoints.LAST)
         plot_learning_curve(self.out)
-        summary = {"stop": stop, "checkpoint": str(last), **self.counters,
-                   "best_eval_time_s": self.best["time_s"], "best_episode": self.best["episode"]}
+        summary = {"stop": stop, "checkpoint": str(last), **p.counters,
+                   "best_eval_time_s": p.best["time_s"], "best_episode": p.best["episode"]}
         report = getattr(self, "warm_start_report", None)
         if report is not None:  # what the cloning did: its episodes, kept decisions, agreement, loss
             summary["warm_start"] = dataclasses.asdict(report)
@@ -345,7 +338,7 @@ def _show(bar, trainer: Trainer) -> None:
     bar.update(1)
     recent = trainer.recent
     post = {"ret": f"{np.mean(recent['return']):.1f}", "time_s": f"{np.mean(recent['time_s']):.1f}",
-            "upd": trainer.counters["updates"]}
+            "upd": trainer.progress.counters["updates"]}
     left = trainer.clock.left_min()
     if left is not None:  # the ETA counts episodes; the budget may end the run first
         post["budget_left"] = f"{left:.1f}min"

@@ -33,10 +33,10 @@ algo:
   lr_critic: 3.0e-4
   tau: 0.005
   discount: time
+  updates_per_batch: 8
 trainer:
   episodes: 2000
   max_minutes: 14
-  updates_per_batch: 8
 eval:
   every_episodes: 50
   n_maps: 30

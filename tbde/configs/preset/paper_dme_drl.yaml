@@ -16,14 +16,14 @@ algo:
   gamma: 0.95
   tau: 0.005
   discount: time
-trainer:
-  episodes: 5000
-  max_minutes: 55
   batch_size: 32
   slice_len: 8
   buffer_size: 5000
   warmup_transitions: 256
   updates_per_batch: 4
+trainer:
+  episodes: 5000
+  max_minutes: 55
 collector:
   frames_per_batch: 64
 eval:

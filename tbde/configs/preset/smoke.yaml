@@ -1,5 +1,6 @@
 # @package _global_
 # A smoke run in seconds (the tests use it): 40 x 40 maps, a 1.5 m LiDAR, a 1-layer 16-wide model.
+# Its sizes for one model or objective only: preset_model/smoke_<model>.yaml, preset_algo/smoke_<algo>.yaml.
 map_size: 40
 env:
   sensor_range_m: 1.5
@@ -10,23 +11,8 @@ model:
   n_layers: 1
   n_heads: 2
   mlp_hidden: [16]
-  lstm_hidden: 16
-  head:
-    seed_shape: [2, 8, 8]
-    deconv_channels: [4]
-  critic:
-    mlp_hidden: [16]
-    head_hidden: [8]
-  cnn:
-    channels: [4, 8]
-    pooled: 2
 trainer:
   episodes: 4
-  batch_size: 8
-  slice_len: 4
-  buffer_size: 256
-  warmup_transitions: 16
-  updates_per_batch: 1
 collector:
   frames_per_batch: 16
 eval:

@@ -1,0 +1,4 @@
+# @package model
+# preset=smoke with model=cnn: as with model=tbde.
+defaults:
+  - smoke_tbde
