@@ -83,15 +83,42 @@ class MADDPGLoss(LossModule):
             (``gamma=0.9``) and are validated by it. ``loss.set_keys(reward=...)`` renames a key.
 
     Examples:
+        A tiny TBDE-Net on a 40 x 40 map: a short rollout into the trajectory replay, (B, T) slices
+        from it, the two losses and their gradients.
+
+        >>> import torch
+        >>> from torchrl.envs import InitTracker, TransformedEnv
+        >>> from torchrl.objectives import SoftUpdate
+        >>> from tbde.envs.torchrl_env import ExplorationEnv
+        >>> from tbde.modules.config import CriticConfig, HeadConfig, TBDENetConfig
         >>> from tbde.modules.factory import build_actor_critic
-        >>> from tbde.modules.config import ModelConfig
-        >>> model = ModelConfig(d_model=16, n_layers=1, n_heads=2, mlp_hidden=[16], lstm_hidden=16)
+        >>> from tbde.training.replay import make_replay_buffer, mark_segments
+        >>> from tbde.world import WorldConfig, random_map
+        >>> _ = torch.manual_seed(0)
+        >>> model = TBDENetConfig(d_model=16, n_layers=1, n_heads=2, mlp_hidden=[16], memory="none",
+        ...                       head=HeadConfig(seed_shape=[2, 8, 8], deconv_channels=[4]),
+        ...                       critic=CriticConfig(mlp_hidden=[16], head_hidden=[8]))
         >>> actor, critic = build_actor_critic(model, (40, 40), n_agents=2)
+        >>> world = WorldConfig(n_robots=2, sensor_range_m=1.5)
+        >>> env = TransformedEnv(ExplorationEnv([random_map(0, size=40)], world, seed=0), InitTracker())
+        >>> replay = make_replay_buffer(64, batch_size=8, slice_len=4, map_shape=(40, 40), seed=0)
+        >>> _ = replay.extend(mark_segments(env.rollout(16, actor, break_when_any_done=False)))
+        >>> batch = replay.sample()  # 2 slices of 4 steps
+        >>> batch.batch_size
+        torch.Size([2, 4])
         >>> loss = MADDPGLoss(actor, critic, gamma=0.9, value_estimator="td_lambda")
         >>> loss.tensor_keys.reward
         ('agents', 'reward')
-        >>> losses = loss(batch)  # batch: (B, T) slices from tbde.training.replay  # doctest: +SKIP
-        >>> (losses["loss_actor"] + losses["loss_value"]).backward()  # doctest: +SKIP
+        >>> targets = SoftUpdate(loss, tau=0.01)
+        >>> losses = loss(batch)
+        >>> sorted(losses.keys())
+        ['logit_reg', 'loss_actor', 'loss_value', 'q_mean', 'target_mean', 'td_error']
+        >>> (losses["loss_actor"] + losses["loss_value"]).backward()
+        >>> [any(p.grad is not None for p in params.values(True, True))
+        ...  for params in (loss.actor_network_params, loss.value_network_params)]
+        [True, True]
+        >>> torch.optim.Adam(loss.parameters(), lr=1e-3).step()
+        >>> targets.step()  # the target networks follow
     """
 
     @dataclass
