@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import copy
 import sys
+import warnings
 
 from tensordict import TensorDict
 
@@ -59,8 +60,12 @@ def make_ray_collector(cfg: CollectorConfig, ray_cfg: RayConfig, factories: list
     """A synchronous RayCollector over ``factories`` (Ray must be initialised: `RayRuntime`)."""
     require_ray()
     from torchrl.collectors import Collector
-    from torchrl.collectors.distributed import RayCollector
     from torchrl.weight_update import RayWeightSyncScheme
+
+    with warnings.catch_warnings():  # TorchRL's own deprecated updaters, defined on import (see collectors)
+        warnings.filterwarnings("ignore", r"Creating \w+ which inherits from WeightUpdaterBase",
+                                DeprecationWarning)
+        from torchrl.collectors.distributed import RayCollector
 
     local = copy.deepcopy(policy).cpu()  # what each remote collector unpickles: no CUDA tensor
     collector = RayCollector(
