@@ -60,16 +60,18 @@ def test_each_model_and_objective_refuses_the_keys_of_the_others(group, override
         typed("train", group, override)
 
 
-def test_a_moved_key_on_the_command_line_names_its_new_key():
+def test_a_moved_key_on_the_command_line_names_its_new_key(monkeypatch, capsys):
+    from tbde.cli import train
     from tbde.training.config import check_moved_keys
 
     check_moved_keys(["algo.batch_size=8", "trainer.episodes=3"])
     for item in ("trainer.batch_size=8", "+trainer.updates_per_batch=2", "trainer.slice_sampling=torchrl"):
         with pytest.raises(ValueError, match=r"is now algo\." + item.split(".")[1].split("=")[0]):
             check_moved_keys([item])
-    done = subprocess.run([sys.executable, "-m", "tbde.cli.train", "trainer.buffer_size=64"],
-                          capture_output=True, text=True, timeout=120)
-    assert done.returncode == 2 and "trainer.buffer_size is now algo.buffer_size" in done.stderr
+    monkeypatch.setattr(sys, "argv", ["tbde-train", "preset=smoke", "trainer.buffer_size=64"])
+    with pytest.raises(SystemExit) as end:  # before Hydra, which would only say it is not in the schema
+        train.main()
+    assert end.value.code == 2 and "trainer.buffer_size is now algo.buffer_size" in capsys.readouterr().err
 
 
 def test_the_model_classes_share_a_base_and_keep_their_own_defaults(typed):

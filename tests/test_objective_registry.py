@@ -76,6 +76,7 @@ def _rows(path):
     return list(csv.DictReader(open(path, newline="")))
 
 
+@pytest.mark.slow
 def test_a_registered_objective_is_composed_validated_and_trained(toy_objective, tiny_cfg, tmp_path):
     out = tmp_path / "run"
     cfg = tiny_cfg(out, "algo=toy", "algo.every=2", "trainer.episodes=2", "eval.every_episodes=0")
