@@ -1,5 +1,5 @@
 # Quick start: `make run` (set up + main job), `make test` (set up + lint + tests).
-# Quick loop while editing: `make test-fast` (lint + the tests not marked slow, ~2 min on 2 cores).
+# Quick loop while editing: `make test-fast` (lint + the tests not marked slow, ~35 s on 2 cores).
 PY ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
@@ -31,16 +31,19 @@ explore: $(STAMP)
 # pytest-xdist: one worker per core; a module marked xdist_group (a module fixture such as a wheel or a
 # Ray instance) stays on one worker. Single files run faster without it: .venv/bin/python -m pytest tests/x.py
 XDIST := -n auto --dist loadgroup
+# Bytecode is kept even where the shell sets PYTHONDONTWRITEBYTECODE: pytest's assertion rewriting of the
+# tests and the imports of the package otherwise cost each worker ~4 s per run (__pycache__ is git-ignored).
+PYTEST := env -u PYTHONDONTWRITEBYTECODE $(BIN)/python -m pytest
 
 # Everything (CI): lint, then every test (the docstrings' Examples too), the slow ones included.
 test: $(DEV_STAMP)
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest $(XDIST)
+	$(PYTEST) $(XDIST)
 
 # The quick loop: lint, then all but the tests marked slow (end-to-end training, multi-process, CLI).
 test-fast: $(DEV_STAMP)
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest $(XDIST) -m "not slow"
+	$(PYTEST) $(XDIST) -m "not slow"
 
 bench: $(STAMP)
 	$(BIN)/python bench/sim_speed.py

@@ -12,12 +12,13 @@ The factories take keywords that override the defaults, e.g. ``tiny_world(n_robo
 
 The ``slow`` marker (registered in pyproject.toml) marks the end-to-end training runs, the
 multi-process and CLI tests and the few others over about a second: ``make test`` runs everything,
-``make test-fast`` (``pytest -m "not slow"``) the rest in under 30 s.
+``make test-fast`` (``pytest -m "not slow"``, on every core) the rest in about 30 s on 2 cores.
 """
 
 from __future__ import annotations
 
 import functools
+import os
 import pathlib
 
 import cv2
@@ -25,6 +26,12 @@ import numpy as np
 import pytest
 
 from tbde.world import WorldConfig, random_map
+
+# Under pytest-xdist every core runs a worker: torch's default of one thread per core in each worker would
+# put 4 threads on 2 cores (a test ~15x slower). One thread each, set before any test module imports torch.
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    for _var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(_var, "1")
 
 #: the side of the tiny maps in cells (the smoke preset's map_size)
 TINY_SIZE = 40

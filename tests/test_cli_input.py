@@ -65,6 +65,7 @@ def test_a_negative_seed_names_its_field(compose_cfg, name, override, field):
         compose_cfg(name, override)
 
 
+@pytest.mark.slow
 def test_a_command_writes_nothing_outside_out(tmp_path, monkeypatch, capsys):
     cwd = tmp_path / "cwd"
     cwd.mkdir()
@@ -101,6 +102,7 @@ def test_a_refused_command_says_one_line_and_leaves_no_folder(tmp_path, monkeypa
     assert not (tmp_path / "new").exists()
 
 
+@pytest.mark.slow
 def test_an_out_that_is_a_file_or_cannot_be_made_is_named(tmp_path, monkeypatch, capsys):
     afile = tmp_path / "a_file"
     afile.write_text("mine")
@@ -135,6 +137,7 @@ def test_a_world_too_large_for_memory_is_refused_with_the_figure(monkeypatch):
         budget.check_world_memory((200, 200), 3, copies=4)
 
 
+@pytest.mark.slow
 def test_a_second_training_on_one_folder_is_refused(tmp_path, tiny_cfg):
     from tbde.training.trainer import train
 

@@ -139,6 +139,7 @@ def test_the_dme_drl_method_refuses_a_checkpoint_of_another_model():
         DMEDRLMethod(checkpoint=str(SHIPPED_CHECKPOINT))
 
 
+@pytest.mark.slow
 def test_bad_dme_drl_settings_are_named(compose_cfg):
     with pytest.raises(ValueError, match=r"model\.sectors"):
         compose_cfg("train", "model=dme_drl", "model.sectors=1")

@@ -134,6 +134,7 @@ def test_tbde_sim_runs_on_ray_too(tmp_path, ray_instance):
     assert rows(tmp_path / "ray" / "results.csv") == rows(tmp_path / "local" / "results.csv")
 
 
+@pytest.mark.slow
 def test_a_ray_task_carries_its_maps_and_checkpoints(tmp_path, small_world, map_folder):
     """A worker needs neither the map folder nor the checkpoint file: both travel with the task."""
     import numpy as np
@@ -165,6 +166,7 @@ def test_a_ray_task_carries_its_maps_and_checkpoints(tmp_path, small_world, map_
     assert got == expected
 
 
+@pytest.mark.slow
 def test_the_launcher_settings_fail_early(compose_cfg, monkeypatch, tmp_path, sweep):
     cfg = compose_cfg("eval", "launcher=ray", "ray.address=auto")
     assert (cfg.launcher, cfg.ray.address, cfg.ray.num_cpus) == ("ray", "auto", None)

@@ -313,6 +313,7 @@ def test_a_sweep_extended_with_a_method_reports_its_ratios(tmp_path):
         assert {"nearest_frontier", "random_frontier"} <= {r["method"] for r in csv.DictReader(f)}
 
 
+@pytest.mark.slow
 def test_several_checkpoints_are_labelled_methods_of_one_sweep(compose_cfg):
     from tbde.cli.evaluate import build_sweep
     from tbde.config import ConfigError

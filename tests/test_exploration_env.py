@@ -220,6 +220,7 @@ def test_each_reset_draws_a_map_from_the_list_with_the_seeded_generator():
 
 
 # ------------------------------------------------------------------------------------------- size
+@pytest.mark.slow
 def test_observations_are_compact(capsys):
     env = ExplorationEnv(random_map(0), WorldConfig(n_robots=2), seed=0)  # the paper's 222 x 222
     td = env.reset()

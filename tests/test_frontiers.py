@@ -197,6 +197,7 @@ def test_robust_mask_explicit():
     assert frontier_mask(known, "robust").sum() == 2  # (0, 1) and (1, 0), not (1, 1)
 
 
+@pytest.mark.slow
 def test_robust_targets_match_reference():
     rng = np.random.default_rng(1)
     n_targets = n_dropped = 0

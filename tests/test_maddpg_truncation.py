@@ -33,6 +33,7 @@ def truncated_episode(tiny_maps, tiny_world):
 
 
 @pytest.mark.parametrize("estimator", ["td0", "td_lambda"])
+@pytest.mark.slow
 def test_no_target_reads_the_state_after_a_time_out(truncated_episode, estimator):
     (actor, critic), batch = truncated_episode
     loss = MADDPGLoss(actor, critic, value_estimator=estimator, lmbda=0.9)

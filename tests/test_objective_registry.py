@@ -132,6 +132,7 @@ def test_ppo_builds_no_q_critic(tiny_cfg, tmp_path, monkeypatch):
         Trainer(tiny_cfg(tmp_path / "m", "model=tbde_candidates"), tmp_path / "m")
 
 
+@pytest.mark.slow
 def test_the_maddpg_learner_round_trips_a_weights_only_file(tiny_cfg, tiny_maps, tiny_world, tmp_path):
     """Weights, Adam states, the replay and its sampler's generator: the next samples are the same."""
     cfg = tiny_cfg(tmp_path, "model.memory=none")

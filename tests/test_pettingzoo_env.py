@@ -231,6 +231,7 @@ def test_episode_runs_to_done_and_agents_empty():
 
 
 # ------------------------------------------------------------------------------------------ TorchRL
+@pytest.mark.slow
 def test_torchrl_pettingzoo_wrapper_rollout():
     import torch
     from torchrl.envs import PettingZooWrapper

@@ -84,6 +84,7 @@ def recorded():
     return dict(grid=grid, ep=ep, metrics=metrics, t=t, cmd=cmd, ctrl=ctrl, speed=speed, touch=touch)
 
 
+@pytest.mark.slow  # the recorded 2-robot MuJoCo episode
 def test_a_short_two_robot_episode_completes_with_a_true_map_and_no_robot_in_a_wall(recorded):
     m, ep, grid = recorded["metrics"], recorded["ep"], recorded["grid"]
     assert m.outcome == "completed" and m.completed
@@ -99,6 +100,7 @@ def test_a_short_two_robot_episode_completes_with_a_true_map_and_no_robot_in_a_w
     assert all(goal[1] in (0, 1) for goal in m.goals) and len(m.goals) == m.decisions
 
 
+@pytest.mark.slow  # the recorded 2-robot MuJoCo episode
 def test_commanded_speeds_never_change_faster_than_the_acceleration_limits_in_an_episode(recorded):
     robot, rate = recorded["ep"].config.physics.robot, recorded["ep"].config.control.rate_hz
     cmd = np.concatenate([np.zeros((1, 2, 2)), recorded["cmd"]])  # controllers start at rest
@@ -111,6 +113,7 @@ def test_commanded_speeds_never_change_faster_than_the_acceleration_limits_in_an
     assert np.abs(recorded["ctrl"]).max() <= robot.max_wheel_speed_rps * (1 + 1e-12)
 
 
+@pytest.mark.slow  # the recorded 2-robot MuJoCo episode
 def test_measured_forward_acceleration_stays_within_what_the_wheel_torque_allows(recorded):
     """Without contacts only the wheels push the body: 2 * torque / (wheel radius * mass) at most. The servo
     lags the 1.5 m/s^2 ramp and then catches up at up to that limit: over a 0.05 s period the peak is 1.78
@@ -129,6 +132,7 @@ def test_measured_forward_acceleration_stays_within_what_the_wheel_torque_allows
     assert np.abs(recorded["speed"]).max() <= 1.05 * robot.max_speed_mps
 
 
+@pytest.mark.slow
 def test_wall_collisions_count_every_knock_even_between_control_periods(monkeypatch):
     """An independent count from every physics step: a control period in which a robot's body touches a wall
     at any step, after one in which it did not, is one collision (so a knock shorter than a period counts,

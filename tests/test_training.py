@@ -121,6 +121,7 @@ def test_gumbel_softmax_st_is_a_masked_one_hot_with_gradient():
     assert (logits.grad[~mask] == 0).all()
 
 
+@pytest.mark.slow
 def test_replay_slices_stay_in_one_segment(tiny_models, filled_buffer):
     (actor, _), _ = tiny_models()
     rb = filled_buffer(actor, n_steps=60)
@@ -198,6 +199,7 @@ def test_every_combination_trains_one_step(encoder, memory, share, distances, ti
         assert any("out.weight" in k and k.startswith("actor_network_params") for k in changed)
 
 
+@pytest.mark.slow
 def test_non_acting_agents_are_masked_out(tiny_models, rollout_batch):
     (actor, critic), _ = tiny_models()  # one policy and one critic per robot
     loss = MADDPGLoss(actor, critic)
@@ -229,6 +231,7 @@ def _next_q(loss, batch):
     return loss._critic(nxt, a, loss.target_value_network_params)
 
 
+@pytest.mark.slow
 def test_targets_td0_and_td_lambda(tiny_models, rollout_batch):
     (actor, critic), _ = tiny_models()
     td0 = MADDPGLoss(actor, critic, gamma=0.9, reward_scale=1.0)
@@ -373,6 +376,7 @@ def test_small_preset_builds_with_its_extensions(compose_cfg):
     assert cfg.algo.discount == "time"
 
 
+@pytest.mark.slow
 def test_bad_training_config_is_named(tiny_cfg):
     with pytest.raises(ValueError, match="algo.slice_len"):
         Trainer(tiny_cfg("unused", "algo.slice_len=3"), pathlib.Path("unused"))
@@ -445,6 +449,7 @@ def test_multisync_collector_workers(tmp_path, tiny_cfg):
     assert (out / "checkpoints" / "last.pt").is_file()
 
 
+@pytest.mark.slow
 def test_unknown_config_group_option_is_named(tiny_cfg):
     with pytest.raises(Exception, match="nonexistent"):
         tiny_cfg("unused", "model=nonexistent")

@@ -36,8 +36,8 @@ def _frames(n=4, shape=(20, 30)):
     return [rng.integers(0, 4, (*shape, 3), dtype=np.uint8) * 60 for _ in range(n)]
 
 
-# one xdist worker runs this module: its module fixture is built once
-pytestmark = pytest.mark.xdist_group("video")
+# one xdist worker runs this module (its module fixture is built once); make test-fast skips it
+pytestmark = [pytest.mark.xdist_group("video"), pytest.mark.slow]  # renders frames and encodes GIFs
 
 
 @pytest.fixture(scope="module")
@@ -151,6 +151,7 @@ def test_recorder_thins_to_max_frames_at_a_doubled_interval():
 
 
 # ------------------------------------------------------------------------------------ episode
+@pytest.mark.slow
 def test_recording_leaves_the_episode_unchanged(grid, recorded):
     world, _, shots, metrics = recorded
     plain = run_episode(_world(grid), NearestFrontier())
@@ -159,6 +160,7 @@ def test_recording_leaves_the_episode_unchanged(grid, recorded):
     assert 2 < len(shots) <= metrics.decisions + 1  # a frame per decision (of one or more robots), the end
 
 
+@pytest.mark.slow
 def test_episode_gif_shows_the_exploration(tmp_path, recorded):
     world, recorder, shots, metrics = recorded
     scale = frame_scale((SIZE, SIZE))

@@ -28,7 +28,10 @@ def agrees_with_truth(known: np.ndarray, truth: np.ndarray) -> bool:
     return bool(np.all((known[seen] == OBSTACLE) == truth[seen]))
 
 
-@pytest.mark.parametrize("n_robots,comm", [(1, 5.0), (2, 5.0), (3, math.inf), (4, 8.0)])
+@pytest.mark.parametrize("n_robots,comm", [
+    pytest.param(1, 5.0, marks=pytest.mark.slow), (2, 5.0),
+    pytest.param(3, math.inf, marks=pytest.mark.slow), (4, 8.0),
+])
 def test_invariants_over_random_episodes(n_robots, comm, small_map):
     config = WorldConfig(n_robots=n_robots, comm_range_m=comm)
     for seed in range(3):
