@@ -24,9 +24,9 @@ import torch
 
 from tbde.envs.keys import ACTING, ACTION, LOGITS
 from tbde.methods import NearestFrontier, PolicyMethod, make_method
-from tbde.modules.config import TBDENetConfig
-from tbde.modules.factory import build_actor_critic
-from tbde.modules.inference import INFERENCE_MODES
+from tbde.networks.config import TBDENetConfig
+from tbde.networks.factory import build_actor_critic
+from tbde.networks.inference import INFERENCE_MODES
 from tbde.world import ExplorationWorld, WorldConfig, random_map
 
 

@@ -31,8 +31,8 @@ from tbde.cli.configs import CONFIG_DIR  # also registers the config schemas
 from tbde.envs.torchrl_env import ExplorationEnv
 from tbde.methods import NearestFrontier
 from tbde.methods.episode import run_episode
-from tbde.modules import find_lstm, primer, uses_distances
-from tbde.modules.factory import build_actor_critic
+from tbde.networks import find_lstm, primer, uses_distances
+from tbde.networks.factory import build_actor_critic
 from tbde.objectives import MADDPGLoss
 from tbde.training.replay import make_replay_buffer, mark_segments
 from tbde.world import ExplorationWorld, random_map

@@ -9,9 +9,9 @@ import pathlib
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1] / "tbde"
-#: config (tbde/config.py, shared validation) -> world -> envs -> modules -> objectives -> methods -> planner
+#: config (tbde/config.py, shared validation) -> world -> envs -> networks -> objectives -> methods -> planner
 #: -> physics (the MuJoCo engine) -> training / evaluation (tbde-eval's and tbde-sim's experiments) -> cli
-LAYERS = {"config": -1, "world": 0, "envs": 1, "modules": 2, "objectives": 3, "methods": 4, "planner": 5,
+LAYERS = {"config": -1, "world": 0, "envs": 1, "networks": 2, "objectives": 3, "methods": 4, "planner": 5,
           "physics": 6, "training": 7, "evaluation": 7, "cli": 8}
 
 

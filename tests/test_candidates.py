@@ -12,7 +12,7 @@ from tbde.envs.observation import observation_tensordict, observe
 from tbde.envs.schema import EnvOptions
 from tbde.methods import NearestFrontier, PolicyMethod
 from tbde.methods.episode import run_episode
-from tbde.modules.candidates import make_candidate_actor_critic
+from tbde.networks.candidate_ranker import make_candidate_actor_critic
 from tbde.training.warm_start import DAggerWarmStart
 from tbde.world import ExplorationWorld, WorldConfig
 from tbde.world.candidate_tokens import CAP, CandidateBuilder
@@ -196,7 +196,7 @@ def test_a_policy_checkpoint_refuses_a_map_too_small():
 
 def test_a_checkpoint_of_another_model_is_refused(tmp_path):
     from tbde.methods.tbde_net import SHIPPED_CHECKPOINT
-    from tbde.modules.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+    from tbde.networks.checkpoint_file import CheckpointError, load_checkpoint, save_checkpoint
 
     ckpt = load_checkpoint(SHIPPED_CHECKPOINT)
     ckpt["model"] = {**ckpt["model"], "d_model": 32}  # weights of a 64-wide model under a 32-wide config

@@ -10,7 +10,7 @@ import pytest
 from hydra.errors import ConfigCompositionException
 
 from tbde.cli.evaluate import build_sweep
-from tbde.modules.config import TBDENetConfig
+from tbde.networks.config import TBDENetConfig
 from tbde.objectives.config import MADDPGConfig
 from tbde.training.config import TrainConfig, TrainerConfig
 from tbde.world import WorldConfig
@@ -75,7 +75,7 @@ def test_a_moved_key_on_the_command_line_names_its_new_key(monkeypatch, capsys):
 
 
 def test_the_model_classes_share_a_base_and_keep_their_own_defaults(typed):
-    from tbde.modules.config import CandidatesConfig, DMEDRLConfig, ModelConfig
+    from tbde.networks.config import CandidatesConfig, DMEDRLConfig, ModelConfig
 
     cand, dme = typed("train", "model=tbde_candidates").model, typed("train", "model=dme_drl").model
     assert cand == CandidatesConfig() and dme == DMEDRLConfig() and isinstance(cand, ModelConfig)

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from tbde.envs.observation import observation_tensordict, observe
-from tbde.modules.directions import DirectionHead, sector_logits_to_cells
+from tbde.networks.directions import DirectionHead, sector_logits_to_cells
 from tbde.world.sectors import sector_of, sector_targets
 from tbde.world.world import ExplorationWorld
 
@@ -116,7 +116,7 @@ def test_observation_sectors_are_what_the_robot_knows(small_map, small_world):
 @pytest.mark.parametrize("shared", [True, False])
 def test_shared_weights_run_any_team_and_map_size(shared, compose_cfg):
     from tbde.methods import PolicyMethod
-    from tbde.modules.factory import build_actor_critic
+    from tbde.networks.factory import build_actor_critic
 
     share = f"model.share_params={str(shared).lower()}"
     model = compose_cfg("train", "preset=smoke", "model=dme_drl", share).model
@@ -148,7 +148,7 @@ def test_bad_dme_drl_settings_are_named(compose_cfg):
     with pytest.raises(ValueError, match=r"trainer\.warm_start\.episodes"):
         compose_cfg("train", "model=dme_drl", "trainer.warm_start.episodes=5")
     with pytest.raises(ValueError, match="algo=ppo needs model.action_head=candidates"):
-        from tbde.modules.factory import build_value
+        from tbde.networks.factory import build_value
 
         build_value(compose_cfg("train", "model=dme_drl").model)
 
@@ -195,8 +195,8 @@ def test_a_labelled_dme_drl_checkpoint_runs_as_dme_drl(tmp_path, compose_cfg):
     from tbde.cli.evaluate import build_sweep
     from tbde.methods import DMEDRLMethod, make_method
     from tbde.methods.tbde_net import SHIPPED_CHECKPOINT
-    from tbde.modules.checkpoint import save_checkpoint
-    from tbde.modules.factory import build_actor_critic
+    from tbde.networks.checkpoint_file import save_checkpoint
+    from tbde.networks.factory import build_actor_critic
 
     model = compose_cfg("train", "preset=smoke", "model=dme_drl").model
     actor, _ = build_actor_critic(model, (40, 40), 2)

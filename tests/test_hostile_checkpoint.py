@@ -12,9 +12,9 @@ import torch
 
 import tbde
 from tbde.methods import make_method
-from tbde.modules.checkpoint import FORMAT, CheckpointError, load_checkpoint, load_policy
+from tbde.networks.checkpoint_file import FORMAT, CheckpointError, load_checkpoint, load_policy
 from tbde.planner import ExplorationPlanner
-from tbde.training.checkpoints import resolve_resume
+from tbde.training.run_checkpoint import resolve_resume
 
 
 class _Hostile:

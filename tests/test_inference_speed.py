@@ -1,4 +1,4 @@
-"""The exploration methods' cheaper forward (tbde.modules.inference): exact against the forward as
+"""The exploration methods' cheaper forward (tbde.networks.inference): exact against the forward as
 trained, for the robot that decides; int8 close to it; the option checked."""
 
 from __future__ import annotations
@@ -11,11 +11,11 @@ from tbde.config import ConfigError
 from tbde.envs.keys import ACTION, IS_INIT, LOGITS, RECURRENT_C, RECURRENT_H, next_key
 from tbde.envs.observation import observation_tensordict, observe
 from tbde.methods import NearestFrontier, PolicyMethod
-from tbde.modules import MapHead, TransformerMFE
-from tbde.modules.agents import AgentStack
-from tbde.modules.config import HeadConfig, TBDENetConfig
-from tbde.modules.factory import build_actor_critic
-from tbde.modules.inference import fast_inference, inference_context, quantize_int8
+from tbde.networks import MapHead, TransformerMFE
+from tbde.networks.agents import AgentStack
+from tbde.networks.config import HeadConfig, TBDENetConfig
+from tbde.networks.factory import build_actor_critic
+from tbde.networks.inference import fast_inference, inference_context, quantize_int8
 from tbde.world import ExplorationWorld
 
 SIZE = 40

@@ -9,8 +9,8 @@ from torchrl.envs import Compose, InitTracker, TransformedEnv
 
 from tbde.envs.keys import ACTING, ACTION, GLOBAL_MAP, IS_INIT, REWARD, TRUNCATED, VALID, next_key
 from tbde.envs.torchrl_env import ExplorationEnv
-from tbde.modules.config import TBDENetConfig
-from tbde.modules.factory import build_actor_critic
+from tbde.networks.config import TBDENetConfig
+from tbde.networks.factory import build_actor_critic
 from tbde.objectives import MADDPGLoss
 
 SIZE = 40

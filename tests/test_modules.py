@@ -8,7 +8,7 @@ from tensordict import TensorDict
 from tensordict.nn import InteractionType, set_interaction_type
 from torchrl.modules import set_recurrent_mode
 
-from tbde.modules import (
+from tbde.networks import (
     CriticChannels,
     PolicyChannels,
     TransformerMFE,
@@ -184,7 +184,7 @@ def test_other_map_sizes_are_padded(size):
 
 # ------------------------------------------------------------------ path-length inputs (not in the paper)
 def test_distance_layers_and_action_features():
-    from tbde.modules.critic import action_features
+    from tbde.networks.critic import action_features
 
     h, w, n = 4, 5, 2
     lm = torch.full((n, h, w), 200, dtype=torch.uint8)
@@ -228,7 +228,7 @@ def test_skip_head_logit_follows_the_cell_it_is_at(scale):
     dist = torch.zeros(1, 2, 24 * 24)
     dist[0, 0, 5] = 10.0
     td["agents", "observation", "target_distance"] = dist
-    from tbde.modules import SkipHead
+    from tbde.networks import SkipHead
 
     head = next(m for m in actor.modules() if isinstance(m, SkipHead))
     out = head.heads[0].out
@@ -274,7 +274,7 @@ def test_linear_travel_term_starts_at_zero_and_carries_the_travel_slope():
 
 
 def test_unknown_critic_keys_are_named():
-    from tbde.modules.factory import build_actor_critic
+    from tbde.networks.factory import build_actor_critic
 
     cfg = dict(name="x", encoder="transformer", memory="none", share_params=False, distances=False,
                d_model=16, n_layers=1, n_heads=2, grid=3, pool="mean", mlp_hidden=[16], lstm_hidden=None,
@@ -288,7 +288,7 @@ def test_lstm_memory_advances_only_on_the_robots_own_decisions():
     event); the decision age is an input; the sequence form equals the steps with the same gates."""
     from tensordict import TensorDict
 
-    from tbde.modules.memory import AgentLSTM
+    from tbde.networks.memory import AgentLSTM
 
     torch.manual_seed(0)
     lstm = AgentLSTM(6, 5, n_agents=2)

@@ -18,8 +18,8 @@ from hydra.core.config_store import ConfigStore
 from torchrl.envs import InitTracker, TransformedEnv
 
 from tbde.envs.torchrl_env import ExplorationEnv
-from tbde.modules.checkpoint import load_checkpoint, save_checkpoint
-from tbde.modules.config import CandidatesConfig
+from tbde.networks.checkpoint_file import load_checkpoint, save_checkpoint
+from tbde.networks.config import CandidatesConfig
 from tbde.objectives.config import AlgoConfig, MADDPGConfig
 from tbde.training import registry
 from tbde.training.config import upgrade_config
@@ -116,7 +116,7 @@ def test_registering_is_checked_and_an_unregistered_config_is_refused(toy_object
 
 
 def test_ppo_builds_no_q_critic(tiny_cfg, tmp_path, monkeypatch):
-    from tbde.modules.candidates import CandidateValue
+    from tbde.networks.candidate_ranker import CandidateValue
     from tbde.training import learners
 
     def no_q(*args, **kwargs):

@@ -138,8 +138,8 @@ MODELS = {  # the shipped model families at the smoke preset's sizes (plain mapp
 
 @pytest.mark.parametrize("name", sorted(MODELS))
 def test_actors_read_only_actor_entries_their_model_declared(name):
-    from tbde.modules.factory import build_actor_critic, declared_env_options, env_options
-    from tbde.modules.policy import policy_sectors, uses_distances
+    from tbde.networks.factory import build_actor_critic, declared_env_options, env_options
+    from tbde.networks.policy import policy_sectors, uses_distances
 
     model = MODELS[name]
     actor, critic = build_actor_critic(model, (40, 40), 2)
@@ -161,7 +161,7 @@ def test_actors_read_only_actor_entries_their_model_declared(name):
 
 def test_an_actor_without_a_declaration_is_refused_naming_the_fix():
     from tbde.methods import PolicyMethod
-    from tbde.modules.candidates import make_candidate_actor_critic
+    from tbde.networks.candidate_ranker import make_candidate_actor_critic
 
     actor, _ = make_candidate_actor_critic(d_model=16, n_heads=2, n_layers=1, grid=4, hidden=16)
     with pytest.raises(ValueError, match="build_actor_critic, or pass options=EnvOptions"):

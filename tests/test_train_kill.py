@@ -15,9 +15,9 @@ import time
 import pytest
 import torch
 
-from tbde.modules.checkpoint import FORMAT, load_checkpoint, save_checkpoint
-from tbde.training import checkpoints
-from tbde.training.checkpoints import resolve_resume
+from tbde.networks.checkpoint_file import FORMAT, load_checkpoint, save_checkpoint
+from tbde.training import run_checkpoint
+from tbde.training.run_checkpoint import resolve_resume
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 EPISODES = 8
@@ -102,8 +102,8 @@ def test_last_pt_follows_the_newest_checkpoint_and_survives_pruning(tmp_path):
     folder = tmp_path / "checkpoints"
     for ep in (2, 4, 6):
         path = save_checkpoint(folder / f"ep{ep:07d}.pt", {"counters": {"episodes": ep}})
-        checkpoints.link_last(path)
-        checkpoints.prune(folder, keep=1)
+        run_checkpoint.link_last(path)
+        run_checkpoint.prune(folder, keep=1)
     assert sorted(p.name for p in folder.iterdir()) == ["ep0000006.pt", "last.pt"]
     assert os.path.samefile(folder / "last.pt", folder / "ep0000006.pt")
     assert not (folder / "last.pt").is_symlink()
@@ -122,7 +122,7 @@ def test_a_save_killed_mid_write_keeps_the_previous_checkpoint(tmp_path, monkeyp
     with pytest.raises(KeyboardInterrupt):
         save_checkpoint(path, {"counters": {"episodes": 4}})
     assert load_checkpoint(path)["counters"]["episodes"] == 2 and load_checkpoint(path)["format"] == FORMAT
-    checkpoints.clean_partial(tmp_path)
+    run_checkpoint.clean_partial(tmp_path)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["last.pt"]
 
 
@@ -137,10 +137,10 @@ def test_resume_takes_a_run_folder_and_names_the_field(tmp_path):
     newer = save_checkpoint(run / "checkpoints" / "ep0000320.pt", {})
     save_checkpoint(run / "checkpoints" / "best.pt", {})
     assert resolve_resume(str(run)) == newer  # a run from before last.pt was kept: its newest
-    checkpoints.link_last(old)
+    run_checkpoint.link_last(old)
     assert resolve_resume(str(run)) == run / "checkpoints" / "last.pt"
-    assert checkpoints.run_folder(resolve_resume(str(run))) == run.resolve()
+    assert run_checkpoint.run_folder(resolve_resume(str(run))) == run.resolve()
     # resumed in its own folder from ep300: ep320 belongs to the continuation it replaces
-    checkpoints.rewind(run / "checkpoints", old, 300)
+    run_checkpoint.rewind(run / "checkpoints", old, 300)
     assert sorted(p.name for p in (run / "checkpoints").iterdir()) == ["best.pt", "ep0000300.pt", "last.pt"]
     assert os.path.samefile(run / "checkpoints" / "last.pt", old) and newer != old

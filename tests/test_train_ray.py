@@ -8,7 +8,7 @@ import sys
 import pytest
 import torch
 
-from tbde.modules.checkpoint import load_checkpoint
+from tbde.networks.checkpoint_file import load_checkpoint
 from tbde.training import collectors
 from tbde.training.ray_collector import remote_weights, require_ray
 from tbde.training.trainer import train

@@ -13,9 +13,9 @@ from torchrl.envs import Compose, InitTracker, TransformedEnv
 from tbde.envs.torchrl_env import ExplorationEnv
 from tbde.methods.episode import run_episode
 from tbde.methods.tbde_net import PolicyMethod
-from tbde.modules import SkipHead, find_lstm, primer, uses_distances
-from tbde.modules.checkpoint import CheckpointError, load_checkpoint
-from tbde.modules.factory import build_actor_critic
+from tbde.networks import SkipHead, find_lstm, primer, uses_distances
+from tbde.networks.checkpoint_file import CheckpointError, load_checkpoint
+from tbde.networks.factory import build_actor_critic
 from tbde.objectives import MADDPGLoss, gumbel_softmax_st
 from tbde.training.replay import (
     make_replay_buffer,

@@ -11,8 +11,8 @@ from torchrl.envs import InitTracker, TransformedEnv
 from tbde.config import ConfigError
 from tbde.envs import keys
 from tbde.envs.torchrl_env import ExplorationEnv
-from tbde.modules.candidates import make_candidate_actor_critic, make_candidate_value
-from tbde.modules.checkpoint import CheckpointError
+from tbde.networks.candidate_ranker import make_candidate_actor_critic, make_candidate_value
+from tbde.networks.checkpoint_file import CheckpointError
 from tbde.objectives import PPOConfig, make_ppo_loss, prepare_batch
 from tbde.world.config import RewardWeights, WorldConfig
 
@@ -151,7 +151,7 @@ def test_the_ppo_preset_starts_from_the_shipped_cloned_policy(compose_cfg):
     behaviour-cloned checkpoint shipped beside it, which loads as a candidate policy."""
     import pathlib
 
-    from tbde.modules.checkpoint import load_policy
+    from tbde.networks.checkpoint_file import load_policy
     from tbde.objectives.config import PPOConfig
 
     cfg = compose_cfg("train", "preset=paper_candidates_ppo")

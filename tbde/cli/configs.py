@@ -16,7 +16,7 @@ from tbde.config import ConfigError
 from tbde.evaluation.config import EvalConfig, ExploreConfig, ProtocolConfig
 from tbde.evaluation.sim_run_config import SimRunConfig
 from tbde.methods.config import METHODS, method_schema
-from tbde.modules.config import CandidatesConfig, DMEDRLConfig, ModelConfig, TBDENetConfig
+from tbde.networks.config import CandidatesConfig, DMEDRLConfig, ModelConfig, TBDENetConfig
 from tbde.objectives.config import AlgoConfig
 from tbde.training.config import CollectorConfig, LoggerConfig, TrainConfig, TrainerConfig
 from tbde.training.registry import OBJECTIVES

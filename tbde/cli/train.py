@@ -15,11 +15,11 @@ from omegaconf import DictConfig, OmegaConf
 
 from tbde.cli.command import check_writable, default_run_folder, interrupted, owned_folder, refuse
 from tbde.cli.configs import CONFIG_DIR
-from tbde.modules.checkpoint import load_checkpoint
-from tbde.modules.config import ModelConfig
-from tbde.training.checkpoints import resolve_resume, run_folder
+from tbde.networks.checkpoint_file import load_checkpoint
+from tbde.networks.config import ModelConfig
 from tbde.training.config import TrainConfig, check_moved_keys, upgrade_config
 from tbde.training.resume import leaves, resumed_settings
+from tbde.training.run_checkpoint import resolve_resume, run_folder
 from tbde.training.trainer import TrainingError, train
 from tbde.world.budget import check_world_memory
 

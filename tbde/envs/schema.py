@@ -9,7 +9,7 @@ group that switches it on:
   input. ``reader="critic"``: the server's view and the true metrics (they use the ground truth or
   every robot's map): centralised critics, losses and logs only, never a policy.
 - ``group``: "base" (always), "distances" / "candidates" / "sectors" (on request: `EnvOptions`, which a
-  model declares through `tbde.modules.factory.env_options`), "metrics" and "step" (written by the
+  model declares through `tbde.networks.factory.env_options`), "metrics" and "step" (written by the
   TorchRL env's steps; the Gymnasium and PettingZoo envs report them in ``info``).
 
 Bounds are true bounds: every value the envs emit lies in them (``tests/test_observation_schema.py``
@@ -102,7 +102,7 @@ class Entry:
 @dataclass(frozen=True)
 class EnvOptions:
     """What an env emits beyond the base entries, and how its robots decide: the one declaration a
-    model makes (`tbde.modules.factory.env_options`) and every env built for it takes.
+    model makes (`tbde.networks.factory.env_options`) and every env built for it takes.
 
     ``distances``: the planner's path lengths; ``candidates=k``: each acting robot's k nearest frontier
     targets as tokens (`tbde.world.candidate_tokens`); ``sectors=s``: each direction sector's nearest target

@@ -113,7 +113,7 @@ class ExplorationEnv(EnvBase):
     acting robot's nearest target per direction sector ("sector_cells", "sector_mask";
     `tbde.world.sectors`), for DME-DRL. `turns`: decisions in turn (module docstring). These four
     are an `EnvOptions` (``env.options``): what a model declares it needs
-    (`tbde.modules.factory.env_options`); ``ExplorationEnv(maps, **asdict(options))`` builds its env.
+    (`tbde.networks.factory.env_options`); ``ExplorationEnv(maps, **asdict(options))`` builds its env.
 
     ``env.world`` is the current episode's ExplorationWorld; ``env.world.metrics()`` stays
     available after a done until the next reset.

@@ -28,7 +28,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from tbde.modules.checkpoint import sync_folder
+from tbde.networks.checkpoint_file import sync_folder
 
 
 class SweepError(ValueError):

@@ -11,8 +11,8 @@ from tbde.methods.next_best_view import NextBestView
 from tbde.methods.planning_based import PlanningBased
 from tbde.methods.random_frontier import RandomFrontier
 from tbde.methods.tbde_net import PolicyMethod
-from tbde.modules.checkpoint import load_policy
-from tbde.modules.factory import model_config
+from tbde.networks.checkpoint_file import load_policy
+from tbde.networks.factory import model_config
 
 #: Methods that need nothing but the robot's view.
 CLASSICAL_METHODS: dict[str, type[Method]] = {

@@ -7,7 +7,7 @@ each seeing the goals that teammates in contact chose before it, as in the train
 otherwise all at once (the paper). Each robot's policy sees only its own view, and an LSTM's state
 advances only on the robot's own decisions.
 
-``inference="fast"`` (the default) runs the forward through `tbde.modules.inference.fast_inference`:
+``inference="fast"`` (the default) runs the forward through `tbde.networks.inference.fast_inference`:
 only the deciding robots' networks and exact shortcuts (the same logits to float32 rounding, the same
 weights); ``"reference"`` runs the forward as trained; ``"int8"`` runs the shortcuts on a copy of the
 policy with int8 weights in its large linears (`quantize_int8`; close, not exact).
@@ -25,10 +25,10 @@ from tbde.envs.keys import ACTING, ACTION, IS_INIT, LOGITS, RECURRENT_C, RECURRE
 from tbde.envs.observation import observation_tensordict, observe
 from tbde.envs.schema import EnvOptions
 from tbde.methods.base import Method
-from tbde.modules.checkpoint import load_policy
-from tbde.modules.factory import declared_env_options, env_options, model_config, runs_any_size
-from tbde.modules.inference import INFERENCE_MODES, inference_context, quantize_int8
-from tbde.modules.memory import find_lstm
+from tbde.networks.checkpoint_file import load_policy
+from tbde.networks.factory import declared_env_options, env_options, model_config, runs_any_size
+from tbde.networks.inference import INFERENCE_MODES, inference_context, quantize_int8
+from tbde.networks.memory import find_lstm
 from tbde.world.candidate_tokens import CandidateBuilder
 from tbde.world.queries import DecisionQueries
 

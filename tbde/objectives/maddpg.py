@@ -76,8 +76,8 @@ class MADDPGLoss(LossModule):
     ``loss_value`` (separate optimisers; the critic's gradient never reaches the actor).
 
     Args:
-        actor: the policy (``tbde.modules.make_policy``), writing ("agents", "logits"/"action").
-        critic: the centralised critic (``tbde.modules.make_critic``), writing
+        actor: the policy (``tbde.networks.make_policy``), writing ("agents", "logits"/"action").
+        critic: the centralised critic (``tbde.networks.make_critic``), writing
             ("agents", "state_action_value").
         config: a `MADDPGConfig` (default: Table 1's values); ``**overrides`` replace its fields
             (``gamma=0.9``) and are validated by it. ``loss.set_keys(reward=...)`` renames a key.
@@ -90,8 +90,8 @@ class MADDPGLoss(LossModule):
         >>> from torchrl.envs import InitTracker, TransformedEnv
         >>> from torchrl.objectives import SoftUpdate
         >>> from tbde.envs.torchrl_env import ExplorationEnv
-        >>> from tbde.modules.config import CriticConfig, HeadConfig, TBDENetConfig
-        >>> from tbde.modules.factory import build_actor_critic
+        >>> from tbde.networks.config import CriticConfig, HeadConfig, TBDENetConfig
+        >>> from tbde.networks.factory import build_actor_critic
         >>> from tbde.training.replay import make_replay_buffer, mark_segments
         >>> from tbde.world import WorldConfig, random_map
         >>> _ = torch.manual_seed(0)

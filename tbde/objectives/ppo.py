@@ -1,7 +1,7 @@
 """PPO for the candidate policy: TorchRL's ``ClipPPOLoss`` with ``GAE``, a centralised value critic.
 
 The actor is the candidate policy's ``ProbabilisticActor`` (a masked categorical per robot); the
-critic `tbde.modules.candidates.CandidateValue` gives each robot's V from the server's view and the
+critic `tbde.networks.candidate_ranker.CandidateValue` gives each robot's V from the server's view and the
 true coverage (privileged; the actors never see it). With decisions in turn (``model.turns``) one
 robot acts per env step; a robot that is not acting has a one-cell placeholder mask, so its
 log-probability is exactly 0 under every policy: its ratio is 1 and no gradient reaches it. The

@@ -25,8 +25,8 @@ from torchrl.weight_update import SharedMemWeightSyncScheme
 from tbde.config import RayConfig
 from tbde.envs.keys import EPISODE_REWARD, REWARD
 from tbde.envs.torchrl_env import ExplorationEnv
-from tbde.modules.factory import declared_env_options
-from tbde.modules.memory import find_lstm, primer
+from tbde.networks.factory import declared_env_options
+from tbde.networks.memory import find_lstm, primer
 from tbde.training.config import CollectorConfig
 from tbde.world.config import WorldConfig
 from tbde.world.maps import GridMap
@@ -94,7 +94,7 @@ def unpack_state(packed) -> dict:
 class EnvFactory:
     """Picklable constructor of one worker's env: its seed and the transforms (`RunState`,
     episode-start flags, the episode return and, for an LSTM policy, its recurrent-state primer).
-    The env emits what the policy's model declared (`tbde.modules.factory.env_options`)."""
+    The env emits what the policy's model declared (`tbde.networks.factory.env_options`)."""
 
     def __init__(self, maps: list[GridMap], world: WorldConfig, policy, n_agents: int, seed: int):
         self.maps, self.world, self.seed = maps, world, seed

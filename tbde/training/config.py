@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 from tbde.config import ConfigError, RayConfig, need, one_of, seed_field
 from tbde.methods.registry import CLASSICAL_METHODS
-from tbde.modules.config import MODELS, ModelConfig, TBDENetConfig
+from tbde.networks.config import MODELS, ModelConfig, TBDENetConfig
 from tbde.objectives.config import AlgoConfig, MADDPGConfig
 from tbde.training.registry import objective_of
 from tbde.world.config import WorldConfig

@@ -25,7 +25,7 @@ from torchrl.data import LazyTensorStorage, SamplerWithoutReplacement, TensorDic
 from torchrl.objectives import SoftUpdate
 
 from tbde.envs.keys import STATE_VALUE
-from tbde.modules.factory import action_mask_key, build_critic, build_value
+from tbde.networks.factory import action_mask_key, build_critic, build_value
 from tbde.objectives import MADDPGLoss
 from tbde.objectives.ppo import make_ppo_loss, prepare_batch
 from tbde.training.replay import make_replay_buffer, mark_segments

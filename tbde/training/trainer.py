@@ -32,10 +32,10 @@ from omegaconf import OmegaConf
 
 from tbde.envs.keys import DONE, EPISODE_REWARD, METRICS, TERMINATED, next_key
 from tbde.evaluation.store import claim_folder
-from tbde.modules.checkpoint import check_compatible, load_checkpoint, save_checkpoint
-from tbde.modules.factory import action_mask_key, build_actor, env_options
-from tbde.training import checkpoints
+from tbde.networks.checkpoint_file import check_compatible, load_checkpoint, save_checkpoint
+from tbde.networks.factory import action_mask_key, build_actor, env_options
 from tbde.training import collectors as coll
+from tbde.training import run_checkpoint
 from tbde.training.config import TrainConfig
 from tbde.training.held_out import HeldOutEvaluation
 from tbde.training.learners import TrainingError
@@ -75,7 +75,7 @@ class Trainer:
         self.map_shape = (cfg.map_size, cfg.map_size)
         ckpt = None
         if cfg.resume:
-            self.resume_path = checkpoints.resolve_resume(cfg.resume)
+            self.resume_path = run_checkpoint.resolve_resume(cfg.resume)
             ckpt = load_checkpoint(self.resume_path)
             check_compatible(ckpt, self.model_dict(), self.n, self.map_shape,
                              source=f"checkpoint {self.resume_path}")
@@ -100,16 +100,16 @@ class Trainer:
         self.ray = None
         resume = None
         if ckpt is not None:
-            checkpoints.restore(self, ckpt, str(self.resume_path))
-            source = checkpoints.run_folder(self.resume_path)
+            run_checkpoint.restore(self, ckpt, str(self.resume_path))
+            source = run_checkpoint.run_folder(self.resume_path)
             episodes = self.progress.counters["episodes"]
             if source == out.resolve():  # it goes on in its own folder
-                checkpoints.rewind(out / "checkpoints", self.resume_path, episodes)
+                run_checkpoint.rewind(out / "checkpoints", self.resume_path, episodes)
                 source = None
             resume = {"episode": episodes, "rows": ckpt.get("log_rows"), "source": source}
-            checkpoints.clean_partial(out / "checkpoints")
+            run_checkpoint.clean_partial(out / "checkpoints")
         elif cfg.init:
-            checkpoints.init_actor(self, cfg.init)
+            run_checkpoint.init_actor(self, cfg.init)
         self.log = RunLog(out, cfg.logger, cfg, resume)
         if ckpt is not None:  # what the run went on with, and from where: config.yaml is now that
             record_resume(out, self.progress.counters["episodes"], self.resume_path, changes or {})
@@ -258,8 +258,8 @@ class Trainer:
 
     def save_periodic(self) -> pathlib.Path:
         path = self.save(f"ep{self.progress.counters['episodes']:07d}.pt")
-        checkpoints.link_last(path)
-        checkpoints.prune(self.out / "checkpoints", self.cfg.checkpoint.keep)
+        run_checkpoint.link_last(path)
+        run_checkpoint.prune(self.out / "checkpoints", self.cfg.checkpoint.keep)
         return path
 
     def evaluate(self) -> None:
@@ -275,18 +275,18 @@ class Trainer:
         plot_learning_curve(self.out)
 
     def save(self, name: str, replay: bool = True) -> pathlib.Path:
-        return save_checkpoint(self.out / "checkpoints" / name, checkpoints.payload(self, replay))
+        return save_checkpoint(self.out / "checkpoints" / name, run_checkpoint.payload(self, replay))
 
     def finish(self, stop: str, due: bool = False) -> dict:
         p = self.progress
         p.counters["wall_s"] = self.clock.wall_s()
         if self.cfg.eval.every_episodes and p.last_eval_episode != p.counters["episodes"]:
             self.evaluate()
-        last = self.out / "checkpoints" / checkpoints.LAST
+        last = self.out / "checkpoints" / run_checkpoint.LAST
         if due:
             self.save_periodic()
         else:
-            self.save(checkpoints.LAST)
+            self.save(run_checkpoint.LAST)
         plot_learning_curve(self.out)
         summary = {"stop": stop, "checkpoint": str(last), **p.counters,
                    "best_eval_time_s": p.best["time_s"], "best_episode": p.best["episode"]}

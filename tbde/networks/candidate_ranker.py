@@ -21,7 +21,7 @@ from torch import nn
 from torchrl.modules import MaskedCategorical, ProbabilisticActor
 
 from tbde.envs import keys
-from tbde.modules.layers import make_mlp, scatter_to_cells
+from tbde.networks.layers import make_mlp, scatter_to_cells
 from tbde.world.candidate_tokens import N_FEATURES
 
 MAP_CHANNELS = 5  # unknown, free, obstacle, own position, teammates' positions

@@ -30,7 +30,7 @@ class AgentLSTM(TensorDictModuleBase):
     """
 
     _owns_tensordict_primers = True  # get_primers_from_module: use ours, not the inner module's
-    active: tuple[int, ...] | None = None  # as AgentStack.active (tbde.modules.inference)
+    active: tuple[int, ...] | None = None  # as AgentStack.active (tbde.networks.inference)
 
     def __init__(self, input_size: int, hidden_size: int, in_key=EMBEDDING, out_key=MEMORY,
                  n_agents: int | None = None, shared: bool = False):

@@ -42,13 +42,13 @@ from tbde.envs.keys import (
     TEAMMATE_CELL,
     TEAMMATE_GOAL,
 )
-from tbde.modules.agents import AgentStack
-from tbde.modules.channels import PolicyChannels
-from tbde.modules.directions import DirectionHead
-from tbde.modules.encoders import make_encoder
-from tbde.modules.heads import MapHead, SkipHead
-from tbde.modules.layers import make_mlp
-from tbde.modules.memory import AgentLSTM
+from tbde.networks.agents import AgentStack
+from tbde.networks.channels import PolicyChannels
+from tbde.networks.directions import DirectionHead
+from tbde.networks.encoders import make_encoder
+from tbde.networks.heads import MapHead, SkipHead
+from tbde.networks.layers import make_mlp
+from tbde.networks.memory import AgentLSTM
 
 #: The actor's observation keys, in ``PolicyChannels.forward``'s order.
 OBS_KEYS = [LOCAL_MAP, CELL, TEAMMATE_CELL, TEAMMATE_GOAL, ACTION_MASK]
@@ -164,7 +164,7 @@ def make_policy(map_size=(222, 222), encoder="transformer", memory="lstm", retur
     Writes ("agents", "logits") and ("agents", "action") (cell index, masked to
     ("agents", "action_mask")); RANDOM interaction by default, argmax under DETERMINISTIC/MODE.
     kwargs go to ``TBDEPolicyNet``; the actor holds its parts (find them with ``actor.modules()``,
-    its LSTM with ``tbde.modules.memory.find_lstm``).
+    its LSTM with ``tbde.networks.memory.find_lstm``).
     """
     net = TBDEPolicyNet(map_size, encoder, memory, **kwargs)
     mask = DIRECTION_ACTION_MASK if net.action_head == "directions" else ACTION_MASK

@@ -21,7 +21,7 @@ import zipfile
 import torch
 
 from tbde.config import ConfigError
-from tbde.modules.config import ModelConfig
+from tbde.networks.config import ModelConfig
 
 FORMAT = "tbde-checkpoint/1"
 
@@ -119,7 +119,7 @@ def check_compatible(
 
 @functools.lru_cache(maxsize=4)
 def _cached_policy(path: str, mtime: float, device: str):
-    from tbde.modules.factory import build_actor_critic
+    from tbde.networks.factory import build_actor_critic
 
     ckpt = load_checkpoint(path, map_location=device)
     actor, _ = build_actor_critic(ckpt["model"], tuple(ckpt["map_shape"]), int(ckpt["n_agents"]))

@@ -27,10 +27,10 @@ from collections.abc import Iterator, Sequence
 import torch
 from torch import nn
 
-from tbde.modules.agents import AgentStack
-from tbde.modules.heads import MapHead
-from tbde.modules.memory import AgentLSTM
-from tbde.modules.mfe import TransformerMFE
+from tbde.networks.agents import AgentStack
+from tbde.networks.heads import MapHead
+from tbde.networks.memory import AgentLSTM
+from tbde.networks.mfe import TransformerMFE
 
 #: ``fast``: the shortcuts above; ``reference``: the forward as trained; ``int8``: the shortcuts on
 #: a copy whose large linears have int8 weights (``quantize_int8``; not exact).

@@ -1,4 +1,4 @@
-"""Build a model's actor and critics from its config (``model=`` in Hydra: `tbde.modules.config`).
+"""Build a model's actor and critics from its config (``model=`` in Hydra: `tbde.networks.config`).
 
 `build_actor` is the policy alone; an objective builds the critic it trains: `build_critic` (MADDPG's
 centralised Q) or `build_value` (PPO's V). `build_actor_critic` is both, in that order.
@@ -10,18 +10,18 @@ from collections.abc import Mapping
 
 from tbde.envs.keys import ACTION_MASK, CANDIDATE_ACTION_MASK, DIRECTION_ACTION_MASK
 from tbde.envs.schema import EnvOptions
-from tbde.modules.agents import AgentStack
-from tbde.modules.candidates import (
+from tbde.networks.agents import AgentStack
+from tbde.networks.candidate_ranker import (
     CandidatePolicyNet,
     make_candidate_actor,
     make_candidate_critic,
     make_candidate_value,
 )
-from tbde.modules.config import CandidatesConfig, DMEDRLConfig, MapNetConfig, ModelConfig, TBDENetConfig
-from tbde.modules.critic import make_critic
-from tbde.modules.directions import DirectionHead
-from tbde.modules.mfe import TransformerMFE
-from tbde.modules.policy import make_policy
+from tbde.networks.config import CandidatesConfig, DMEDRLConfig, MapNetConfig, ModelConfig, TBDENetConfig
+from tbde.networks.critic import make_critic
+from tbde.networks.directions import DirectionHead
+from tbde.networks.mfe import TransformerMFE
+from tbde.networks.policy import make_policy
 
 
 def model_config(cfg: ModelConfig | Mapping) -> ModelConfig:
@@ -128,7 +128,7 @@ def declared_env_options(actor) -> EnvOptions:
     options = getattr(actor, "env_options", None)
     if not isinstance(options, EnvOptions):
         raise ValueError(f"this actor ({type(actor).__name__}) declares no env options: build it with "
-                         "tbde.modules.factory.build_actor_critic, or pass options=EnvOptions(...)")
+                         "tbde.networks.factory.build_actor_critic, or pass options=EnvOptions(...)")
     return options
 
 

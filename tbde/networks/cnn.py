@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from tbde.modules.layers import flatten_lead
+from tbde.networks.layers import flatten_lead
 
 
 class CNNEncoder(nn.Module):

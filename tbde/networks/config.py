@@ -185,10 +185,11 @@ class DMEDRLConfig(MapNetConfig):
 
 @dataclass
 class CandidatesConfig(ModelConfig):
-    """The frontier-candidate policy (``model=tbde_candidates``, `tbde.modules.candidates`): each robot's
-    ``candidates`` nearest frontier targets as tokens attend to its pooled map (grid x grid patches) and to
-    each other; a pointer head scores them. One copy of the weights for every robot (no layer is sized by
-    the map or the team) and no recurrent state; its critics (MADDPG's Q, PPO's V) are sized like it."""
+    """The frontier-candidate policy (``model=tbde_candidates``, `tbde.networks.candidate_ranker`): each
+    robot's ``candidates`` nearest frontier targets as tokens attend to its pooled map (grid x grid patches)
+    and to each other; a pointer head scores them. One copy of the weights for every robot (no layer is
+    sized by the map or the team) and no recurrent state; its critics (MADDPG's Q, PPO's V)
+    are sized like it."""
 
     HEAD: ClassVar[str] = "candidates"
 

@@ -15,7 +15,7 @@ class AgentStack(nn.Module):
     is (..., n, *feature) with ``feature_dims`` trailing feature dims; the agent dim is the one
     just before them. Output: (..., n, *out_feature). A shared copy runs once on the whole batch.
 
-    ``active`` (set only by ``tbde.modules.inference.fast_inference``, never in training): the
+    ``active`` (set only by ``tbde.networks.inference.fast_inference``, never in training): the
     agents whose outputs are used; only their rows run and the others' outputs are zeros.
     """
 

@@ -7,8 +7,8 @@ import torch.nn.functional as F
 from torch import nn
 from torch.utils.weak import WeakIdKeyDictionary
 
-from tbde.modules.agents import AgentStack
-from tbde.modules.channels import PolicyChannels
+from tbde.networks.agents import AgentStack
+from tbde.networks.channels import PolicyChannels
 
 #: weight -> transposed copy, for ``MapHead._linear_t``; outside the module, so nothing is saved or
 #: pickled with it, and gone with the weight.
@@ -27,7 +27,7 @@ class MapHead(nn.Module):
     on what lies at that cell (e.g. its path length) without a map-sized linear decoder. The
     weights on the input layers start at zero (the untrained head is the deconvolution's alone).
 
-    ``channels_last`` (set only by ``tbde.modules.inference.fast_inference``): the convolutions
+    ``channels_last`` (set only by ``tbde.networks.inference.fast_inference``): the convolutions
     run on channels-last activations, the layout oneDNN's CPU kernels want (no reorder per call).
     """
 

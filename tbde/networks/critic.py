@@ -16,10 +16,10 @@ from tbde.envs.keys import (
     STATE_GOALS,
     TARGET_DISTANCE,
 )
-from tbde.modules.agents import AgentStack
-from tbde.modules.channels import CriticChannels
-from tbde.modules.encoders import make_encoder
-from tbde.modules.layers import make_mlp
+from tbde.networks.agents import AgentStack
+from tbde.networks.channels import CriticChannels
+from tbde.networks.encoders import make_encoder
+from tbde.networks.layers import make_mlp
 
 CRITIC_IN_KEYS = [GLOBAL_MAP, STATE_CELLS, STATE_GOALS, ACTION_MASK, ACTION]
 #: The travel feature's unit, in cells (1 m at 0.1 m per cell): a few units on the small maps, so

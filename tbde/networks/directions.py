@@ -12,8 +12,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from tbde.modules.agents import AgentStack
-from tbde.modules.layers import scatter_to_cells
+from tbde.networks.agents import AgentStack
+from tbde.networks.layers import scatter_to_cells
 
 
 def sector_logits_to_cells(scores: torch.Tensor, sector_cells: torch.Tensor, sector_mask: torch.Tensor,

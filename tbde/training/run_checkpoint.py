@@ -1,6 +1,6 @@
 """What a training checkpoint holds and how a run is restored from one.
 
-The file format itself (atomic save, format check, compatibility) is `tbde.modules.checkpoint`;
+The file format itself (atomic save, format check, compatibility) is `tbde.networks.checkpoint_file`;
 here: the trainer's payload, written from its state objects (each with ``state_dict()`` /
 ``load_state_dict()``), and restoring them; ``last.pt`` (a hard link to the newest checkpoint, so it
 never dangles and costs no copy), the run folder ``resume=`` may name, and pruning the periodic ones.
@@ -22,7 +22,7 @@ import pathlib
 import re
 import shutil
 
-from tbde.modules.checkpoint import CheckpointError, check_compatible, load_checkpoint
+from tbde.networks.checkpoint_file import CheckpointError, check_compatible, load_checkpoint
 
 LAST = "last.pt"
 

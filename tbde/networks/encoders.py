@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from torch import nn
 
-from tbde.modules.cnn import CNNEncoder
-from tbde.modules.mfe import TransformerMFE
+from tbde.networks.cnn import CNNEncoder
+from tbde.networks.mfe import TransformerMFE
 
 ENCODERS = {"transformer": TransformerMFE, "cnn": CNNEncoder}
 

@@ -12,7 +12,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from tbde.modules.layers import flatten_lead
+from tbde.networks.layers import flatten_lead
 
 
 def sinusoidal_embedding(n_positions: int, d_model: int) -> torch.Tensor:
@@ -36,7 +36,7 @@ class TransformerMFE(nn.Module):
     final LayerNorm. ``pool="mean"`` (default) averages the grid*grid tokens -> (..., d_model);
     ``pool="flatten"`` concatenates them -> (..., grid*grid*d_model).
 
-    ``sparse_embed`` (set only by ``tbde.modules.inference.fast_inference``): the patch layer
+    ``sparse_embed`` (set only by ``tbde.networks.inference.fast_inference``): the patch layer
     multiplies the dense channels as one block and adds the weight columns of the nonzero cells
     of the sparse ones (a cell or a few targets): the same sums, reading 2-3 of 7 channels' weights.
     """
