@@ -267,36 +267,29 @@ def test_map_folder_sweep(tmp_path, small_sweep, map_folder):
 
 
 @pytest.mark.slow
-def test_cli_small_run(tmp_path):
+def test_cli_small_run(tmp_path, monkeypatch, capsys):
     out = tmp_path / "cli"
-    cmd = [
-        sys.executable,
-        "-m",
-        "tbde.cli.evaluate",
-        f"out={out}",
-        "n_maps=1",
-        "runs=1",
-        "team_sizes=[2]",
-        "methods=[nearest_frontier]",
-        "map_size=100",
-        "env.sensor_range_m=4.0",
-        "workers=1",
-        "progress=false",
-    ]
-    done = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    args = [f"out={out}", "n_maps=1", "runs=1", "team_sizes=[2]", "methods=[nearest_frontier]",
+            "map_size=100", "env.sensor_range_m=4.0", "workers=1", "progress=false"]
+    # the real command line once, in its own process
+    done = subprocess.run([sys.executable, "-m", "tbde.cli.evaluate", *args], capture_output=True, text=True,
+                          timeout=120)
     assert done.returncode == 0, done.stderr
     for name in ("results.csv", "curves.csv", "table.md", "ratios.csv", "fig7.png", "fig8.png"):
         assert (out / name).exists(), name
-    bad = subprocess.run(
-        [*cmd[:3], f"out={tmp_path / 'bad'}", "methods=[nope]"], capture_output=True, text=True, timeout=120
-    )
-    assert bad.returncode != 0 and "nope" in bad.stderr
-    unswept = subprocess.run(
-        [*cmd[:3], f"out={tmp_path / 'unswept'}", "methods=[nearest_frontier]",
-         "baselines=[random_frontier]"],
-        capture_output=True, text=True, timeout=120,
-    )
-    assert unswept.returncode != 0 and "baselines ['random_frontier']" in unswept.stderr
+    # its refusals in this process (the same main(): a one-line message and a non-zero exit)
+    from tbde.cli.evaluate import main
+
+    def refused(*extra: str) -> str:
+        monkeypatch.setattr(sys, "argv", ["tbde-eval", *args, *extra])
+        with pytest.raises(SystemExit) as end:
+            main()
+        assert end.value.code not in (0, None)
+        return capsys.readouterr().err
+
+    assert "nope" in refused(f"out={tmp_path / 'bad'}", "methods=[nope]")
+    unswept = refused(f"out={tmp_path / 'unswept'}", "baselines=[random_frontier]")
+    assert "baselines ['random_frontier']" in unswept
     assert not (tmp_path / "unswept" / "results.csv").exists()
 
 
