@@ -40,7 +40,8 @@ def clone_loss(actor, batch: TensorDict, labels: torch.Tensor, mask_key) -> tupl
     """(cross-entropy of the teacher's cells, whether the argmax agrees) over the acting robots.
 
     ``batch``: (B,) observations (agents (B, n)); ``labels``: (B, n) teacher cells, -1 where none."""
-    out = actor(batch.clone(False))
+    with set_interaction_type(InteractionType.DETERMINISTIC):  # the loss reads the logits: draw no action
+        out = actor(batch.clone(False))
     logits, mask = out.get(LOGITS), out.get(mask_key)
     logp = torch.log_softmax(logits.masked_fill(~mask, float("-inf")), -1)
     valid = labels >= 0
