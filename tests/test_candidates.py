@@ -13,7 +13,7 @@ from tbde.envs.schema import EnvOptions
 from tbde.methods import NearestFrontier, PolicyMethod
 from tbde.methods.episode import run_episode
 from tbde.networks.candidate_ranker import make_candidate_actor_critic
-from tbde.training.warm_start import DAggerWarmStart
+from tbde.training.warm_start import AGREEMENT_WINDOW, DAggerWarmStart
 from tbde.world import ExplorationWorld, WorldConfig
 from tbde.world.candidate_tokens import CAP, CandidateBuilder
 from tbde.world.shortest_paths import PathsFrom, Planner
@@ -108,6 +108,8 @@ def test_behaviour_cloning_reaches_the_teachers_choices(small_map, small_world):
     report = dagger(10, 30, seed=0).run(actor, opt)
     after = dagger(2, 0, seed=7).run(actor, opt)
     assert report.samples > 0 and after.agreement >= 0.95 and after.agreement > before.agreement + 0.1
+    # the agreement is over a window of decisions across the last episodes, and says how many
+    assert after.agreement_decisions > 1 and after.agreement_decisions <= AGREEMENT_WINDOW
     # the run's time budget ends the cloning between episodes
     calls = []
     cut = dagger(10, 1, seed=1).run(actor, opt, out_of_time=lambda: calls.append(1) or len(calls) > 3)
@@ -138,6 +140,7 @@ def test_candidate_model_trains_end_to_end(tmp_path, tiny_cfg, warm_start):
     assert summary["episodes"] == 4 and summary["updates"] > 0
     if warm_start:  # the summary says what the cloning did
         assert summary["warm_start"]["episodes"] == warm_start and summary["warm_start"]["samples"] > 0
+        assert summary["warm_start"]["agreement_decisions"] > 0
     else:
         assert "warm_start" not in summary
     method = PolicyMethod(checkpoint=summary["checkpoint"])

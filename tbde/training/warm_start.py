@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import random
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,8 +33,11 @@ from tbde.world.world import ExplorationWorld
 class WarmStartReport:
     episodes: int
     samples: int
-    agreement: float  # share of the last episodes' decisions where the learner picked the teacher's cell
+    #: share of the last ``agreement_decisions`` decisions (a window over the last episodes, at most
+    #: `AGREEMENT_WINDOW`) in which the learner's greedy choice was the teacher's cell; None: no decision
+    agreement: float | None
     loss: float
+    agreement_decisions: int = 0
 
 
 def clone_loss(actor, batch: TensorDict, labels: torch.Tensor, mask_key) -> tuple[torch.Tensor, torch.Tensor]:
@@ -50,6 +54,10 @@ def clone_loss(actor, batch: TensorDict, labels: torch.Tensor, mask_key) -> tupl
     loss = -torch.where(valid, picked, torch.zeros_like(picked)).sum() / valid.sum().clamp_min(1)
     agree = ((logp.argmax(-1) == labels) & valid).sum() / valid.sum().clamp_min(1)
     return loss, agree
+
+
+#: decisions the reported agreement is taken over (across episodes: one episode can hold a single decision)
+AGREEMENT_WINDOW = 256
 
 
 class DAggerWarmStart:
@@ -121,7 +129,7 @@ class DAggerWarmStart:
         """``out_of_time()`` (e.g. the run's ``trainer.max_minutes``) ends the cloning after an episode."""
         self.seen: dict[int, int] = {}
         self.keys = [k for k in actor.in_keys if k != "is_init"] + [ACTING]  # only what the actor reads
-        recent, loss = [], float("nan")
+        recent, loss = deque(maxlen=AGREEMENT_WINDOW), float("nan")
         bar = None
         if self.progress:
             from tqdm import tqdm
@@ -135,7 +143,7 @@ class DAggerWarmStart:
             beta = max(0.0, 1.0 - k / self.beta_episodes)
             actor.eval()
             with torch.no_grad(), set_interaction_type(InteractionType.DETERMINISTIC):
-                recent = self._episode(actor, k, beta)
+                recent.extend(self._episode(actor, k, beta))
             actor.train()
             for _ in range(self.updates):
                 batch, labels = self._sample()
@@ -146,9 +154,10 @@ class DAggerWarmStart:
                 loss = float(value.detach())
             if bar is not None:
                 bar.update(1)
-                bar.set_postfix(beta=f"{beta:.2f}", agree=f"{np.mean(recent) if recent else 0:.2f}",
-                                loss=f"{loss:.3f}")
+                bar.set_postfix(beta=f"{beta:.2f}", agree=f"{np.mean(recent):.2f}" if recent else "-",
+                                decisions=len(recent), loss=f"{loss:.3f}")
         if bar is not None:
             bar.close()
         samples = sum(len(b) for b in self.data.values())
-        return WarmStartReport(done, samples, float(np.mean(recent)) if recent else 0.0, loss)
+        return WarmStartReport(done, samples, float(np.mean(recent)) if recent else None, loss,
+                               agreement_decisions=len(recent))
