@@ -93,6 +93,7 @@ def test_the_model_classes_share_a_base_and_keep_their_own_defaults(typed):
     ("algo.slice_len=5", "algo.slice_len"),
     ("algo.buffer_size=8", "algo.buffer_size"),
     ("trainer.actor_warmup_updates=-1", "trainer.actor_warmup_updates"),
+    ("trainer.torch_threads=-1", "trainer.torch_threads"),
     ("env.reward.kind=area", "reward.kind"),
     ("collector.workers=3", "collector.frames_per_batch"),
     ("model.d_model=30", "model.d_model"),

@@ -60,7 +60,8 @@ def one_thread():
 def test_tiny_training_run_is_pinned(tmp_path, one_thread):
     out = tmp_path / "run"
     overrides = ["preset=smoke", f"out={out}", "trainer.episodes=4", "model.distances=true",
-                 "model.head.skip=true", "model.critic.linear_travel=true"]
+                 "model.head.skip=true", "model.critic.linear_travel=true",
+                 "trainer.torch_threads=1"]  # the pinned floats were computed on one thread, on any machine
     with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
         cfg = OmegaConf.to_object(compose("train", overrides=overrides))
     train(cfg, out)

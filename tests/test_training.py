@@ -266,7 +266,11 @@ SMALL_EXTENSIONS = ["model.distances=true", "model.head.skip=true", "model.criti
 @pytest.mark.parametrize("extensions", [[], SMALL_EXTENSIONS])
 def test_tiny_run_end_to_end(tmp_path, extensions, tiny_cfg):
     out = tmp_path / "run"
-    summary = train(tiny_cfg(out, *extensions), out)
+    before = torch.get_num_threads()
+    torch.set_num_threads(3)
+    summary = train(tiny_cfg(out, *extensions, "trainer.torch_threads=1"), out)
+    assert torch.get_num_threads() == 3  # the caller's thread count is given back
+    torch.set_num_threads(before)
     assert summary["episodes"] == 4 and summary["updates"] > 0
     rows = (out / "train.csv").read_text().splitlines()
     assert len(rows) == 5
@@ -453,3 +457,19 @@ def test_multisync_collector_workers(tmp_path, tiny_cfg):
 def test_unknown_config_group_option_is_named(tiny_cfg):
     with pytest.raises(Exception, match="nonexistent"):
         tiny_cfg("unused", "model=nonexistent")
+
+
+def test_the_learner_uses_one_thread_per_free_core(tiny_cfg, tmp_path, monkeypatch):
+    import os
+
+    from tbde.training.trainer import learner_threads
+
+    cfg = tiny_cfg(tmp_path / "unused")
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: set(range(2)), raising=False)
+    assert learner_threads(cfg) == 1  # 2 cores: one for the learner, one for the rest of the machine
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: set(range(16)))
+    assert learner_threads(cfg) == 15
+    cfg.collector.workers = 3  # 3 collector processes and the learner share the cores
+    assert learner_threads(cfg) == 3
+    cfg.trainer.torch_threads = 6
+    assert learner_threads(cfg) == 6

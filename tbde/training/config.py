@@ -58,6 +58,10 @@ class TrainerConfig:
     # critic-only updates first (a warm-started actor meets an untrained critic)
     actor_warmup_updates: int = 0
     warm_start: WarmStartConfig = field(default_factory=WarmStartConfig)
+    # torch's intra-op threads in the learner process while it trains; 0: auto (`learner_threads`: one per
+    # core this process may use, shared with the collector processes, one core left to the rest of the
+    # machine: 1 on 2 cores). With a busy process on 2 cores, 2 threads made preset=smoke 55 % slower.
+    torch_threads: int = 0
 
     def __post_init__(self):
         need(self.episodes >= 1 or self.warm_start.episodes >= 1, "trainer.episodes",
@@ -66,6 +70,8 @@ class TrainerConfig:
              "trainer.max_minutes", "> 0 or null", self.max_minutes)
         need(self.actor_warmup_updates >= 0, "trainer.actor_warmup_updates", ">= 0",
              self.actor_warmup_updates)
+        need(isinstance(self.torch_threads, int) and 0 <= self.torch_threads <= 1024, "trainer.torch_threads",
+             "an integer in 0..1024 (0: auto)", self.torch_threads)
 
 
 COLLECTOR_BACKENDS = ("local", "ray")

@@ -21,6 +21,7 @@ resumed from it (``resume=<run folder>``, after a ``kill -9``) repeats what this
 from __future__ import annotations
 
 import dataclasses
+import os
 import pathlib
 import random
 import time
@@ -349,9 +350,26 @@ def train(cfg: TrainConfig, out: pathlib.Path, changes: dict | None = None) -> d
     """Train into the folder ``out``, which this process holds (``out/.lock``) until it returns: a second
     run on the same folder is refused. ``changes``: the settings a resume changed (`training.resume`)."""
     out.mkdir(parents=True, exist_ok=True)
+    threads = torch.get_num_threads()
     with claim_folder(out, "tbde-train"):
-        trainer = Trainer(cfg, out, changes or {})
+        torch.set_num_threads(learner_threads(cfg))
         try:
-            return trainer.run()
+            trainer = Trainer(cfg, out, changes or {})
+            try:
+                return trainer.run()
+            finally:
+                trainer.log.close()
         finally:
-            trainer.log.close()
+            torch.set_num_threads(threads)  # a library call leaves the caller's setting as it was
+
+
+def learner_threads(cfg: TrainConfig) -> int:
+    """``trainer.torch_threads``, or with 0 the cores this process may use, divided among the learner and
+    the collector processes (one process with ``collector.workers=1``), less one for the rest of the
+    machine; at least 1. More threads than free cores only queue behind another process's work."""
+    if cfg.trainer.torch_threads:
+        return cfg.trainer.torch_threads
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    local = cfg.collector.backend == "local" and cfg.collector.workers > 1
+    processes = 1 + cfg.collector.workers if local else 1
+    return max(1, cores // processes - 1)
