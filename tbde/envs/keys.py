@@ -68,6 +68,8 @@ LOGITS = (AGENTS, "logits")
 ACTION_LOG_PROB = (AGENTS, "action_log_prob")
 #: The candidate policy's action mask over the cells: True exactly on its candidates.
 CANDIDATE_ACTION_MASK = (AGENTS, "candidate_action_mask")
+#: TBDE-Net's pointer head: the MFE's un-pooled patch tokens (n, grid*grid, d_model); never stored.
+PATCH_TOKENS = (AGENTS, "patch_tokens")
 #: The direction policy's action mask over the cells: True exactly on its sectors' targets.
 DIRECTION_ACTION_MASK = (AGENTS, "direction_action_mask")
 RECURRENT_H = (AGENTS, "recurrent_state_h")

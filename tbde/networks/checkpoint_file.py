@@ -98,7 +98,8 @@ def check_compatible(
         saved = ModelConfig.from_dict(saved).to_dict()
     except ConfigError as err:
         problems.append(f"model: {err}")
-    any_size = saved.get("action_head") == "candidates"  # one copy of the weights for any team and map
+    any_size = saved.get("action_head") == "candidates" or (  # one copy of the weights for any team and map
+        saved.get("head_type") == "pointer" and bool(saved.get("share_params")))
     if int(ckpt["n_agents"]) != int(n_agents) and not any_size:
         problems.append(
             f"team size: {source} has {ckpt['n_agents']} robots, the run asks for {n_agents} "

@@ -25,6 +25,7 @@ ENCODERS = ("transformer", "cnn")
 MEMORIES = ("lstm", "none")
 POOLS = ("mean", "flatten")
 ACTION_HEADS = ("map", "candidates", "directions")
+HEAD_TYPES = ("pixel", "pointer")  # model=tbde's action heads (model.head_type)
 
 
 @dataclass
@@ -153,7 +154,22 @@ class TBDENetConfig(MapNetConfig):
     HEAD: ClassVar[str] = "map"
     NESTED: ClassVar[dict[str, type]] = {**MapNetConfig.NESTED, "head": HeadConfig}
 
-    head: HeadConfig = field(default_factory=HeadConfig)
+    head: HeadConfig = field(default_factory=HeadConfig)  # the pixel head's sizes
+    # pixel: the paper's deconvolution to H x W logits masked to the frontier cells | pointer: each of the
+    # robot's ``candidates`` nearest frontier targets scored from the MFE token at its cell, its candidate
+    # features and the LSTM state (tbde.networks.pointer; with share_params, any map and team size)
+    head_type: str = "pixel"
+    candidates: int = 32  # head_type=pointer: the nearest frontier targets each robot scores
+
+    def __post_init__(self):
+        super().__post_init__()
+        one_of("model.head_type", self.head_type, HEAD_TYPES)
+        if self.head_type == "pointer":
+            need(1 <= self.candidates <= 1024, "model.candidates", "in 1..1024", self.candidates)
+            need(self.encoder == "transformer", "model.encoder",
+                 "transformer for model.head_type=pointer (it reads the MFE's patch tokens)", self.encoder)
+            need(not self.head.skip, "model.head.skip", "false for model.head_type=pointer (a pixel-head "
+                 "option)", self.head.skip)
 
 
 @dataclass

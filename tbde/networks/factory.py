@@ -20,7 +20,9 @@ from tbde.networks.candidate_ranker import (
 from tbde.networks.config import CandidatesConfig, DMEDRLConfig, MapNetConfig, ModelConfig, TBDENetConfig
 from tbde.networks.critic import make_critic
 from tbde.networks.directions import DirectionHead
+from tbde.networks.memory import AgentLSTM
 from tbde.networks.mfe import TransformerMFE
+from tbde.networks.pointer import is_pointer_policy, make_pointer_policy
 from tbde.networks.policy import make_policy
 
 
@@ -53,6 +55,11 @@ def build_actor(cfg: ModelConfig | Mapping, map_shape: tuple[int, int], n_agents
     m = model_config(cfg)
     if isinstance(m, CandidatesConfig):
         actor = make_candidate_actor(*_candidate_sizes(m))
+    elif is_pointer(m):
+        actor = make_pointer_policy(
+            map_size=tuple(map_shape), memory=m.memory, mlp_hidden=tuple(m.mlp_hidden),
+            lstm_hidden=m.lstm_hidden, n_agents=n_agents, share_params=m.share_params, distances=m.distances,
+            d_model=m.d_model, n_layers=m.n_layers, n_heads=m.n_heads, grid=m.grid, pool=m.pool)
     else:
         head_kwargs = {}
         if isinstance(m, TBDENetConfig):
@@ -82,6 +89,8 @@ def build_critic(cfg: ModelConfig | Mapping, map_shape: tuple[int, int], n_agent
     m = model_config(cfg)
     if isinstance(m, CandidatesConfig):
         return make_candidate_critic(*_candidate_sizes(m))
+    if is_pointer(m):  # the candidate critic at its own sizes: it reads the same candidate tokens
+        return make_candidate_critic()
     return make_critic(
         map_size=tuple(map_shape),
         encoder=m.encoder,
@@ -116,9 +125,10 @@ def env_options(cfg: ModelConfig | Mapping) -> EnvOptions:
     learned method built for the model takes these (``ExplorationEnv(maps, **asdict(options))``)."""
     m = model_config(cfg)
     head = m.action_head
-    return EnvOptions(  # the pointer head reads no path map; only its model has candidates, DME-DRL's sectors
+    pointers = head == "candidates" or is_pointer(m)  # candidate tokens: the ranker, TBDE-Net's pointer
+    return EnvOptions(  # the ranker reads no path map; only pointer heads have candidates, DME-DRL sectors
         distances=bool(getattr(m, "distances", False)) and head != "candidates",
-        candidates=int(getattr(m, "candidates", 0)) if head == "candidates" else 0,
+        candidates=int(getattr(m, "candidates", 0)) if pointers else 0,
         sectors=int(getattr(m, "sectors", 0)) if head == "directions" else 0,
         turns=decides_in_turn(cfg))
 
@@ -139,10 +149,18 @@ def runs_any_size(actor) -> bool:
     mods = list(actor.modules())
     if any(isinstance(m, CandidatePolicyNet) for m in mods):
         return True
-    heads = [m for m in mods if isinstance(m, DirectionHead)]
     stacks = [m for m in mods if isinstance(m, AgentStack)]
+    lstms = [m for m in mods if isinstance(m, AgentLSTM)]
+    if is_pointer_policy(actor):  # TBDE-Net's pointer head: its MFE resamples any map to its own size
+        return all(m.shared for m in stacks) and all(len(m.lstms) == 1 for m in lstms)
+    heads = [m for m in mods if isinstance(m, DirectionHead)]
     mfe = any(isinstance(m, TransformerMFE) for m in mods)
     return bool(heads) and all(m.shared for m in stacks) and not mfe
+
+
+def is_pointer(m: ModelConfig) -> bool:
+    """Whether the model is TBDE-Net with the pointer head over frontier candidates."""
+    return isinstance(m, TBDENetConfig) and m.head_type == "pointer"
 
 
 def decides_in_turn(cfg: ModelConfig | Mapping) -> bool:
@@ -155,5 +173,8 @@ def decides_in_turn(cfg: ModelConfig | Mapping) -> bool:
 
 def action_mask_key(cfg: ModelConfig | Mapping):
     """The key of the mask the model's actions are drawn under (the loss's ``action_mask``)."""
-    head = model_config(cfg).action_head
+    m = model_config(cfg)
+    if is_pointer(m):
+        return CANDIDATE_ACTION_MASK
+    head = m.action_head
     return {"candidates": CANDIDATE_ACTION_MASK, "directions": DIRECTION_ACTION_MASK}.get(head, ACTION_MASK)

@@ -25,6 +25,17 @@ def sinusoidal_embedding(n_positions: int, d_model: int) -> torch.Tensor:
     return pe
 
 
+def cell_token(rows: torch.Tensor, cols: torch.Tensor, size: tuple[int, int], built: tuple[int, int],
+               grid: int) -> torch.Tensor:
+    """The patch token (row-major) that cell (rows, cols) of a ``size`` map falls in, for an MFE built
+    for ``built`` maps (another size is resampled to it, ``TransformerMFE(resample=True)``)."""
+    (h, w), (hb, wb) = size, built
+    ph, pw = -(-hb // grid), -(-wb // grid)
+    pr = torch.div(torch.div(rows * hb, h, rounding_mode="floor"), ph, rounding_mode="floor")
+    pc = torch.div(torch.div(cols * wb, w, rounding_mode="floor"), pw, rounding_mode="floor")
+    return pr.clamp(0, grid - 1) * grid + pc.clamp(0, grid - 1)
+
+
 class TransformerMFE(nn.Module):
     """Grid-patch Transformer encoder.
 
@@ -34,7 +45,13 @@ class TransformerMFE(nn.Module):
     patch order) are added; then ``n_layers`` ``nn.TransformerEncoderLayer`` (batch_first,
     **pre-norm**: LayerNorm before attention / feed-forward, ReLU, ff width 4 * d_model) and a
     final LayerNorm. ``pool="mean"`` (default) averages the grid*grid tokens -> (..., d_model);
-    ``pool="flatten"`` concatenates them -> (..., grid*grid*d_model).
+    ``pool="flatten"`` concatenates them -> (..., grid*grid*d_model); ``pool="none"`` returns the
+    un-pooled token grid (..., grid*grid, d_model) (TBDE-Net's pointer head reads the token at a cell).
+
+    ``resample`` (the pointer head's MFE only): a map of another size than ``map_size`` is first
+    resampled to it (adaptive average pooling), so each patch is the same share of any map and one
+    patch layer runs every map size; ``token_index`` says which token a cell falls in. Off, another
+    size is refused (the pixel head is sized by the map anyway).
 
     ``sparse_embed`` (set only by ``tbde.networks.inference.fast_inference``): the patch layer
     multiplies the dense channels as one block and adds the weight columns of the nonzero cells
@@ -56,10 +73,12 @@ class TransformerMFE(nn.Module):
         dropout: float = 0.0,
         pool: str = "mean",
         dim_feedforward: int | None = None,
+        resample: bool = False,
     ):
         super().__init__()
-        if pool not in ("mean", "flatten"):
-            raise ValueError(f"pool must be 'mean' or 'flatten', got {pool!r}")
+        if pool not in ("mean", "flatten", "none"):
+            raise ValueError(f"pool must be 'mean', 'flatten' or 'none', got {pool!r}")
+        self.resample = bool(resample)
         h, w = map_size
         self.in_channels, self.map_size, self.grid, self.pool = in_channels, (h, w), grid, pool
         self.ph, self.pw = -(-h // grid), -(-w // grid)
@@ -78,7 +97,7 @@ class TransformerMFE(nn.Module):
         self.encoder = nn.TransformerEncoder(
             layer, n_layers, norm=nn.LayerNorm(d_model), enable_nested_tensor=False
         )
-        self.out_dim = d_model if pool == "mean" else self.n_tokens * d_model
+        self.out_dim = self.n_tokens * d_model if pool == "flatten" else d_model
 
     def patches(self, x: torch.Tensor) -> torch.Tensor:
         """(B, C, H, W) -> (B, grid*grid, C*ph*pw), patches in row-major order."""
@@ -89,12 +108,20 @@ class TransformerMFE(nn.Module):
         x = x.reshape(b, c, g, self.ph, g, self.pw).permute(0, 2, 4, 1, 3, 5)
         return x.reshape(b, g * g, c * self.ph * self.pw)
 
+    def token_index(self, rows: torch.Tensor, cols: torch.Tensor, h: int, w: int) -> torch.Tensor:
+        """The token (row-major patch index) that cell (rows, cols) of an h x w map falls in."""
+        return cell_token(rows, cols, (h, w), self.map_size, self.grid)
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         x, lead = flatten_lead(x, 3)
+        if self.resample and tuple(x.shape[-2:]) != self.map_size:
+            x = F.adaptive_avg_pool2d(x, self.map_size)
         if tuple(x.shape[-2:]) != self.map_size or x.shape[-3] != self.in_channels:
             raise ValueError(f"expected (..., {self.in_channels}, {self.map_size}), got {tuple(x.shape)}")
         p = self.patches(x)
         tokens = self.encoder((self._embed_sparse(p) if self.sparse_embed else self.embed(p)) + self.pos)
+        if self.pool == "none":
+            return tokens.reshape(*lead, self.n_tokens, self.out_dim)
         out = tokens.mean(1) if self.pool == "mean" else tokens.flatten(1)
         return out.reshape(*lead, self.out_dim)
 

@@ -33,6 +33,7 @@ from tbde.envs.keys import (
     LOCAL_MAP,
     LOGITS,
     MEMORY,
+    PATCH_TOKENS,
     SEGMENT_END,
     TARGET_DISTANCE,
     TRAJ_IDS,
@@ -48,7 +49,8 @@ MASK_KEYS = [ACTION_MASK]
 HALF_KEYS = [TARGET_DISTANCE]
 #: Recomputed by the policy from the observation and recurrent state: never stored (the heads'
 #: own action masks are H*W bools per robot).
-DROP_KEYS = [LOGITS, EMBEDDING, MEMORY, ACTION_LOG_PROB, CANDIDATE_ACTION_MASK, DIRECTION_ACTION_MASK]
+DROP_KEYS = [LOGITS, EMBEDDING, MEMORY, ACTION_LOG_PROB, CANDIDATE_ACTION_MASK, DIRECTION_ACTION_MASK,
+             PATCH_TOKENS]
 
 
 def pack_grid(grid: torch.Tensor) -> torch.Tensor:
