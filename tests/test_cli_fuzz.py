@@ -104,6 +104,6 @@ def test_random_explore_settings_run_or_are_refused_by_name(compose_cfg, tmp_pat
             return  # the world's own refusals (placement, sensing) name what they refuse
         assert summary["outcome"] in ("completed", "exhausted", "truncated")
         cap = typed.env.time_cap_s(40 * 40 * 0.1 * 0.1)  # the map's area in m^2 (0.1 m cells)
-        assert math.isfinite(summary["time_s"]) and summary["time_s"] <= cap + typed.env.dt_s
+        assert math.isfinite(summary["time_s"]) and summary["time_s"] <= cap + typed.env.tick_s(0.1)
 
     case()

@@ -420,7 +420,7 @@ def test_distances_are_the_planners_path_lengths():
     check_env_specs(env, seed=3)
     assert "target_distance" not in make_env().reset()["agents", "observation"].keys()
     td = env.reset()
-    res = env.config.dt_s * env.config.speed_mps / small_map().resolution  # cells per tick
+    res = env.world.config.dt_s * env.config.speed_mps / small_map().resolution  # cells per tick
     kept = 0
     for _ in range(30):
         world = env.world
@@ -438,7 +438,7 @@ def test_distances_are_the_planners_path_lengths():
         td = env.step(MaskedRandomPolicy(seed=0)(td))["next"]
         if td["done"]:
             break
-        ticks = round(float(td["elapsed_s"]) / env.config.dt_s)
+        ticks = round(float(td["elapsed_s"]) / env.world.config.dt_s)
         for i in range(env.n_agents):  # a robot that kept its goal got closer by what it travelled
             if not bool(td[ACTING_KEY][i]) and (env.world.goals()[i] == goals[i]).all() and before[i] > 0:
                 assert float(td["state", "goal_distance"][i]) == pytest.approx(

@@ -122,7 +122,22 @@ def test_a_robot_that_outruns_or_outgrows_its_lidar_is_refused():
     from tbde.world import ConfigError
     grid = rooms_map()
     with pytest.raises(ConfigError, match=r"speed_mps \* dt_s must be at most the map resolution 0.1 m"):
-        ExplorationWorld(grid, WorldConfig(speed_mps=1.5))  # 1.5 cells a tick
+        ExplorationWorld(grid, WorldConfig(speed_mps=1.5, dt_s=0.1))  # 1.5 cells a tick
+    # with no tick given, the tick is derived from the map: one cell at 1.5 m/s
+    assert ExplorationWorld(grid, WorldConfig(speed_mps=1.5)).config.dt_s == pytest.approx(0.1 / 1.5)
     with pytest.raises(ConfigError, match=r"at least 2 \* robot_radius_m \+ 1.42 cells \(0.441 m"):
         ExplorationWorld(grid, WorldConfig(sensor_range_m=0.4, robot_radius_m=0.15))
     ExplorationWorld(grid, WorldConfig(sensor_range_m=0.45, robot_radius_m=0.15, speed_mps=2.0, dt_s=0.05))
+
+
+def test_a_slam_map_at_five_centimetres_runs_with_the_default_tick():
+    """A ROS SLAM map (0.05 m per cell, TurtleBot3's) is explored with the defaults: the tick is the time
+    to cross one cell (0.05 s at 1 m/s), not refused as 0.1 s would be; in metres the episode matches the
+    same layout at 0.1 m within a few cells' travel."""
+    fine = rooms_map(side=79, door=8)
+    fine = GridMap(fine.occupied, resolution=0.05, name="rooms at 0.05 m")
+    world = ExplorationWorld(fine, WorldConfig(n_robots=2, sensor_range_m=2.0, start_spread_m=None), seed=0)
+    assert world.config.dt_s == 0.05 and WorldConfig().tick_s(0.1) == 0.1 and WorldConfig().dt_s is None
+    m = run_episode(world, make_method("nearest_frontier"), seed=0)
+    assert m.completed and m.coverage >= 0.99
+    assert abs(m.time_s - round(m.time_s / 0.05) * 0.05) < 1e-6  # whole ticks of 0.05 s

@@ -280,7 +280,7 @@ def run_task(sweep: Sweep, task: Task) -> tuple[dict, list[dict]]:
         "overlap": round(m.overlap, 5),
         "wall_s": round(wall, 4),
     }
-    stride = max(1, round(CURVE_STEP_S / config.dt_s))
+    stride = max(1, round(CURVE_STEP_S / world.config.dt_s))  # the world's tick (dt_s=null: the map's)
     idx = np.arange(0, len(m.progress_t), stride)
     curve = [
         {

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 
 from tbde.config import ConfigError, check_keys, need, one_of
 from tbde.world.frontiers import PIPELINES
@@ -12,6 +12,8 @@ from tbde.world.frontiers import PIPELINES
 MAX_ROBOTS = 8
 PAPER_AREA_M2 = 22.2 * 22.2
 PAPER_TIME_CAP_S = 300.0
+#: the paper's tick (0.1 s at 1 m/s on 0.1 m cells): the default wherever a robot crosses at most a cell in it
+DEFAULT_TICK_S = 0.1
 
 
 REWARD_KINDS = ("paper", "time")
@@ -66,7 +68,9 @@ class WorldConfig:
     # Starts: None draws each robot anywhere in the free region; a distance draws the team
     # around one random cell, every robot within this many metres of it (deployed together).
     start_spread_m: float | None = 10.0
-    dt_s: float = 0.1
+    # The tick; None: 0.1 s (the paper's), or on a finer map the time to cross one cell (a 0.05 m SLAM map at
+    # 1 m/s: 0.05 s), so that a robot scans every cell it enters (`tick_s`, `for_map`).
+    dt_s: float | None = None
     # Simulated-time cap; None: 300 s for the paper's 22.2 m x 22.2 m maps, scaled with map area.
     max_time_s: float | None = None
     # Completion: the global map has no reachable frontier cluster left, or (when set) it knows
@@ -80,7 +84,8 @@ class WorldConfig:
         _check_int("n_robots", self.n_robots, 1, MAX_ROBOTS)
         _check_positive("sensor_range_m", self.sensor_range_m)
         _check_positive("speed_mps", self.speed_mps)
-        _check_positive("dt_s", self.dt_s)
+        if self.dt_s is not None:
+            _check_positive("dt_s", self.dt_s)
         if self.max_time_s is not None:
             _check_positive("max_time_s", self.max_time_s)
         if not _is_number(self.comm_range_m) or math.isnan(self.comm_range_m) or self.comm_range_m < 0:
@@ -117,6 +122,17 @@ class WorldConfig:
             values["reward"] = RewardWeights(**reward)
         return cls(**values)
 
+    def tick_s(self, resolution: float) -> float:
+        """``dt_s``, or when unset the default tick on a map of ``resolution`` m per cell: 0.1 s, or the time
+        to cross one cell at ``speed_mps`` where that is shorter."""
+        if self.dt_s is not None:
+            return self.dt_s
+        return min(DEFAULT_TICK_S, resolution / self.speed_mps)
+
+    def for_map(self, resolution: float) -> WorldConfig:
+        """This config with its cell-size-bound default (``dt_s``) set for maps of ``resolution`` m."""
+        return self if self.dt_s is not None else replace(self, dt_s=self.tick_s(resolution))
+
     def time_cap_s(self, area_m2: float) -> float:
         """The simulated-time cap for a map of `area_m2`."""
         return self.max_time_s if self.max_time_s is not None else PAPER_TIME_CAP_S * area_m2 / PAPER_AREA_M2
@@ -144,10 +160,11 @@ def check_sensing(config: WorldConfig, resolution: float) -> None:
     Its planner counts unknown cells as free, so a robot whose LiDAR barely clears its footprint can step
     next to an obstacle its last scan could not see (bench/fuzz.py found it below twice the radius plus a
     diagonal cell; the paper's robots see 80 times their radius)."""
-    step = config.speed_mps * config.dt_s / resolution
+    step = config.speed_mps * config.tick_s(resolution) / resolution
     if step > 1 + 1e-9:
         raise ConfigError(f"speed_mps * dt_s must be at most the map resolution {resolution} m (one cell per "
-                          f"tick), got {config.speed_mps} * {config.dt_s}")
+                          f"tick), got {config.speed_mps} * {config.dt_s} (dt_s=null derives the tick from "
+                          "the map)")
     least = 2 * config.robot_radius_m / resolution + math.sqrt(2)
     if config.sensor_range_m / resolution < least:
         raise ConfigError(f"sensor_range_m must be at least 2 * robot_radius_m + 1.42 cells "

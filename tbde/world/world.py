@@ -59,10 +59,10 @@ class ExplorationWorld(WorldQueries):
     def __init__(self, grid: GridMap, config: WorldConfig | None = None, seed: int | None = None,
                  starts=None):
         self.grid = grid
-        self.config = config = config or WorldConfig()
-        if not isinstance(config, WorldConfig):
+        if not isinstance(config or WorldConfig(), WorldConfig):
             raise TypeError(f"config must be a WorldConfig, got {type(config).__name__}")
         res = grid.resolution
+        self.config = config = (config or WorldConfig()).for_map(res)  # dt_s=None: the map's tick
         self.n = config.n_robots
         self.h, self.w = grid.shape
         self._truth = np.ascontiguousarray(grid.occupied, dtype=np.uint8)
