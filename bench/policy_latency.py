@@ -7,6 +7,8 @@ episodes move on with nearest frontier, so every variant sees the same decisions
     python bench/policy_latency.py --method dme_drl     # DME-DRL (its sectors + CNN + LSTM)
     python bench/policy_latency.py --model paper --inference reference,fast --decisions 500
                                                         # the paper's pixel model (random weights)
+    python bench/policy_latency.py --model paper --head pointer   # TBDE-Net's pointer head (32 candidates)
+    python bench/policy_latency.py --model cpu_small --head pointer   # (or smoke): that preset's sizes
 
 ``--inference a,b``: the method's inference modes, timed interleaved on the same decisions (the
 order alternates); each one after the first is compared with it on the deciding robot's logits
@@ -28,6 +30,14 @@ from tbde.networks.config import TBDENetConfig
 from tbde.networks.factory import build_actor_critic
 from tbde.networks.inference import INFERENCE_MODES
 from tbde.world import ExplorationWorld, WorldConfig, random_map
+
+#: ``--model``: TBDE-Net's sizes (the paper's, and the presets' cpu_small and smoke)
+SIZES = {
+    "paper": {},
+    "cpu_small": {"d_model": 64, "n_layers": 2, "n_heads": 4, "grid": 8, "pool": "flatten",
+                  "mlp_hidden": [128], "lstm_hidden": 64},
+    "smoke": {"d_model": 16, "n_layers": 1, "n_heads": 2, "mlp_hidden": [16], "lstm_hidden": 16},
+}
 
 
 class Recorder:
@@ -56,8 +66,9 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--checkpoint", default=None)
     p.add_argument("--method", default="tbde_net", choices=["tbde_net", "dme_drl"])
-    p.add_argument("--model", default=None, choices=["paper"],
-                   help="paper: TBDE-Net at the paper's sizes (pixel head, a policy per robot), random init")
+    p.add_argument("--model", default=None, choices=sorted(SIZES),
+                   help="TBDE-Net at the paper's (or a preset's) sizes, a policy per robot, random init")
+    p.add_argument("--head", default="pixel", choices=["pixel", "pointer"], help="with --model: its head")
     p.add_argument("--inference", default="fast", help=f"comma list of {list(INFERENCE_MODES)}")
     p.add_argument("--robots", type=int, default=2)
     p.add_argument("--decisions", type=int, default=60)
@@ -66,9 +77,10 @@ def main() -> None:
     modes = args.inference.split(",")
     torch.set_num_threads(args.threads)
     paper_actor = None
-    if args.model == "paper":  # the paper's sizes and pixel head, random weights (no pixel checkpoint ships)
+    if args.model:  # TBDE-Net at those sizes, random weights (no TBDE-Net checkpoint ships)
         torch.manual_seed(0)
-        paper_actor = build_actor_critic(TBDENetConfig(), (222, 222), args.robots)[0].eval()
+        cfg = TBDENetConfig(**SIZES[args.model], head_type=args.head)
+        paper_actor = build_actor_critic(cfg, (222, 222), args.robots)[0].eval()
     methods = [build(args, mode, paper_actor) for mode in modes]
     for m in methods:
         m.inference_policy = Recorder(m.inference_policy)
@@ -92,7 +104,8 @@ def main() -> None:
                 cpu[k].append((time.thread_time() - c0) / max(1, len(goals)))
             world.step(nf.goals(world))  # move on with nearest frontier: the timing is the policy's alone
         episode += 1
-    res = {"method": args.model or args.method, "map": 222, "robots": args.robots, "threads": args.threads,
+    res = {"method": f"{args.model} {args.head}" if args.model else args.method, "map": 222,
+           "robots": args.robots, "threads": args.threads,
            "decisions": len(times[0]) - 3}
     for mode, ts, cs in zip(modes, times, cpu, strict=True):
         ms, cpu_ms = np.array(ts[3:]) * 1000, np.array(cs[3:]) * 1000  # the first calls compile numba kernels
