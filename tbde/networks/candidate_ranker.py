@@ -16,12 +16,12 @@ from __future__ import annotations
 
 import torch
 import torch.nn.functional as F
-from tensordict.nn import InteractionType, TensorDictModule
+from tensordict.nn import TensorDictModule
 from torch import nn
-from torchrl.modules import MaskedCategorical, ProbabilisticActor
+from torchrl.modules import ProbabilisticActor
 
 from tbde.envs import keys
-from tbde.networks.layers import make_mlp, scatter_to_cells
+from tbde.networks.layers import make_mlp, masked_actor, scatter_to_cells
 from tbde.world.candidate_tokens import N_FEATURES
 
 MAP_CHANNELS = 5  # unknown, free, obstacle, own position, teammates' positions
@@ -208,15 +208,9 @@ def make_candidate_actor(d_model: int = 64, n_heads: int = 4, n_layers: int = 2,
     net = CandidatePolicyNet(d_model, n_heads, n_layers, grid, hidden)
     obs = [keys.LOCAL_MAP, keys.CELL, keys.TEAMMATE_CELL, keys.CANDIDATE_FEATURES, keys.CANDIDATE_CELLS,
            keys.CANDIDATE_MASK]
-    return ProbabilisticActor(
-        TensorDictModule(net, in_keys=obs, out_keys=[keys.LOGITS, keys.CANDIDATE_ACTION_MASK]),
-        in_keys={"logits": keys.LOGITS, "mask": keys.CANDIDATE_ACTION_MASK},
-        out_keys=[keys.ACTION],
-        distribution_class=MaskedCategorical,
-        log_prob_key=keys.ACTION_LOG_PROB,
-        return_log_prob=True,  # PPO's importance ratios need the behaviour policy's log-probability
-        default_interaction_type=InteractionType.RANDOM,
-    )
+    # return_log_prob: PPO's importance ratios need the behaviour policy's log-probability
+    logits = TensorDictModule(net, in_keys=obs, out_keys=[keys.LOGITS, keys.CANDIDATE_ACTION_MASK])
+    return masked_actor(logits, keys.CANDIDATE_ACTION_MASK, return_log_prob=True)
 
 
 def make_candidate_critic(d_model: int = 64, n_heads: int = 4, n_layers: int = 2, grid: int = 8,

@@ -3,7 +3,11 @@
 from __future__ import annotations
 
 import torch
+from tensordict.nn import InteractionType
 from torch import nn
+from torchrl.modules import MaskedCategorical, ProbabilisticActor
+
+from tbde.envs.keys import ACTION, ACTION_LOG_PROB, LOGITS
 
 
 def make_mlp(in_dim: int, hidden: tuple[int, ...], activate_last: bool = True) -> nn.Sequential:
@@ -31,3 +35,18 @@ def scatter_to_cells(values: torch.Tensor, cells: torch.Tensor, valid: torch.Ten
     hit = torch.zeros(*valid.shape[:-1], size + 1, device=valid.device, dtype=torch.bool)
     hit = hit.scatter(-1, idx, valid)
     return out[..., :size], hit[..., :size]
+
+
+def masked_actor(module, mask_key, return_log_prob: bool = False) -> ProbabilisticActor:
+    """The policy over ``module``'s ("agents", "logits"): a masked categorical under ``mask_key``, writing
+    ("agents", "action") (and its log-probability with ``return_log_prob``); it samples by default
+    (RANDOM) and takes the argmax under DETERMINISTIC."""
+    return ProbabilisticActor(
+        module,
+        in_keys={"logits": LOGITS, "mask": mask_key},
+        out_keys=[ACTION],
+        distribution_class=MaskedCategorical,
+        return_log_prob=return_log_prob,
+        log_prob_key=ACTION_LOG_PROB,
+        default_interaction_type=InteractionType.RANDOM,
+    )

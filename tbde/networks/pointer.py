@@ -24,13 +24,11 @@ the map or the team.
 from __future__ import annotations
 
 import torch
-from tensordict.nn import InteractionType, TensorDictModule, TensorDictModuleBase, TensorDictSequential
+from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequential
 from torch import nn
-from torchrl.modules import MaskedCategorical, ProbabilisticActor
+from torchrl.modules import ProbabilisticActor
 
 from tbde.envs.keys import (
-    ACTION,
-    ACTION_LOG_PROB,
     CANDIDATE_ACTION_MASK,
     CANDIDATE_CELLS,
     CANDIDATE_FEATURES,
@@ -44,7 +42,7 @@ from tbde.envs.keys import (
 )
 from tbde.networks.agents import AgentStack
 from tbde.networks.channels import PolicyChannels
-from tbde.networks.layers import make_mlp, scatter_to_cells
+from tbde.networks.layers import make_mlp, masked_actor, scatter_to_cells
 from tbde.networks.memory import AgentLSTM
 from tbde.networks.mfe import TransformerMFE, cell_token
 from tbde.world.candidate_tokens import N_FEATURES
@@ -157,16 +155,8 @@ def make_pointer_policy(map_size=(222, 222), memory="lstm", return_log_prob=Fals
                         ) -> ProbabilisticActor:
     """TBDE-Net with the pointer head: a masked categorical over the robot's candidate cells
     (RANDOM interaction by default, argmax under DETERMINISTIC). kwargs go to ``TBDEPointerNet``."""
-    net = TBDEPointerNet(map_size, memory, **kwargs)
-    return ProbabilisticActor(
-        net.td_module(),
-        in_keys={"logits": LOGITS, "mask": CANDIDATE_ACTION_MASK},
-        out_keys=[ACTION],
-        distribution_class=MaskedCategorical,
-        return_log_prob=return_log_prob,
-        log_prob_key=ACTION_LOG_PROB,
-        default_interaction_type=InteractionType.RANDOM,
-    )
+    return masked_actor(TBDEPointerNet(map_size, memory, **kwargs).td_module(), CANDIDATE_ACTION_MASK,
+                        return_log_prob)
 
 
 def is_pointer_policy(actor: nn.Module) -> bool:

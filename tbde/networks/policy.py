@@ -22,13 +22,11 @@ tensordict (e.g. (B, T) root, (B, T, n) agents). The env needs ``InitTracker()``
 
 from __future__ import annotations
 
-from tensordict.nn import InteractionType, TensorDictModule, TensorDictModuleBase, TensorDictSequential
+from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequential
 from torch import nn
-from torchrl.modules import MaskedCategorical, ProbabilisticActor
+from torchrl.modules import ProbabilisticActor
 
 from tbde.envs.keys import (
-    ACTION,
-    ACTION_LOG_PROB,
     ACTION_MASK,
     CELL,
     DIRECTION_ACTION_MASK,
@@ -47,7 +45,7 @@ from tbde.networks.channels import PolicyChannels
 from tbde.networks.directions import DirectionHead
 from tbde.networks.encoders import make_encoder
 from tbde.networks.heads import MapHead, SkipHead
-from tbde.networks.layers import make_mlp
+from tbde.networks.layers import make_mlp, masked_actor
 from tbde.networks.memory import AgentLSTM
 
 #: The actor's observation keys, in ``PolicyChannels.forward``'s order.
@@ -168,16 +166,7 @@ def make_policy(map_size=(222, 222), encoder="transformer", memory="lstm", retur
     """
     net = TBDEPolicyNet(map_size, encoder, memory, **kwargs)
     mask = DIRECTION_ACTION_MASK if net.action_head == "directions" else ACTION_MASK
-    actor = ProbabilisticActor(
-        net.td_module(),
-        in_keys={"logits": LOGITS, "mask": mask},
-        out_keys=[ACTION],
-        distribution_class=MaskedCategorical,
-        return_log_prob=return_log_prob,
-        log_prob_key=ACTION_LOG_PROB,
-        default_interaction_type=InteractionType.RANDOM,
-    )
-    return actor
+    return masked_actor(net.td_module(), mask, return_log_prob)
 
 
 def policy_sectors(actor: nn.Module) -> int:
