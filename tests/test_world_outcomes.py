@@ -132,12 +132,16 @@ def test_a_robot_that_outruns_or_outgrows_its_lidar_is_refused():
 
 def test_a_slam_map_at_five_centimetres_runs_with_the_default_tick():
     """A ROS SLAM map (0.05 m per cell, TurtleBot3's) is explored with the defaults: the tick is the time
-    to cross one cell (0.05 s at 1 m/s), not refused as 0.1 s would be; in metres the episode matches the
-    same layout at 0.1 m within a few cells' travel."""
+    to cross one cell (0.05 s at 1 m/s), not refused as 0.1 s would be, and the smallest frontier cluster
+    is 1 m of frontier (20 cells), as on 0.1 m maps (10)."""
     fine = rooms_map(side=79, door=8)
     fine = GridMap(fine.occupied, resolution=0.05, name="rooms at 0.05 m")
     world = ExplorationWorld(fine, WorldConfig(n_robots=2, sensor_range_m=2.0, start_spread_m=None), seed=0)
     assert world.config.dt_s == 0.05 and WorldConfig().tick_s(0.1) == 0.1 and WorldConfig().dt_s is None
+    # the smallest frontier cluster worth a trip is 1 m long on any cell size; a given size is kept
+    assert world.config.min_frontier_size == 20
+    assert [WorldConfig().frontier_cells(r) for r in (0.1, 0.4, 1.0)] == [10, 3, 2]
+    assert WorldConfig(min_frontier_size=7).for_map(0.05).min_frontier_size == 7
     m = run_episode(world, make_method("nearest_frontier"), seed=0)
     assert m.completed and m.coverage >= 0.99
     assert abs(m.time_s - round(m.time_s / 0.05) * 0.05) < 1e-6  # whole ticks of 0.05 s

@@ -124,7 +124,7 @@ class ExplorationPlanner:
 
     def __init__(self, method: str = "nearest_frontier", n_robots: int = 2, *, robot_radius_m: float = 0.15,
                  sensor_range_m: float = 12.0, comm_range_m: float = 5.0, speed_mps: float = 1.0,
-                 frontier_pipeline: str = "robust", min_frontier_size: int = 10,
+                 frontier_pipeline: str = "robust", min_frontier_size: int | None = None,
                  occupied_threshold: int = OCCUPIED_THRESHOLD, free_threshold: int = FREE_THRESHOLD,
                  method_params: dict | None = None):
         need(isinstance(method, str) and method.split(":", 1)[0] in METHODS, "method",
@@ -312,7 +312,7 @@ class ExplorationPlanner:
         trav = traversable_mask(known, self._kernel)
         paths = PathsFrom(self._planner, trav, self._source(trav, cell))
         found = frontier_targets(known, paths.reachable, self.config.frontier_pipeline,
-                                 self.config.min_frontier_size, self._dead[robot], paths)
+                                 self.config.frontier_cells(self._res), self._dead[robot], paths)
         return found if len(found) else None
 
     def _mark_dead_goal(self, robot: int, known: np.ndarray, cell, age_s: np.ndarray) -> None:

@@ -14,6 +14,8 @@ PAPER_AREA_M2 = 22.2 * 22.2
 PAPER_TIME_CAP_S = 300.0
 #: the paper's tick (0.1 s at 1 m/s on 0.1 m cells): the default wherever a robot crosses at most a cell in it
 DEFAULT_TICK_S = 0.1
+#: the shortest frontier cluster a robot goes for by default, in metres (10 of the paper's 0.1 m cells)
+MIN_FRONTIER_M = 1.0
 
 
 REWARD_KINDS = ("paper", "time")
@@ -77,7 +79,9 @@ class WorldConfig:
     # this share of the free space reachable from the starts (the simulator's oracle).
     completion_coverage: float | None = 0.99
     frontier_pipeline: str = "robust"
-    min_frontier_size: int = 10  # cells; smaller clusters are ignored (shadows of corners)
+    # cells; smaller clusters are ignored (shadows of corners). None: 1 m of frontier, 10 cells on the paper's
+    # 0.1 m cells (`frontier_cells`): the same length on any cell size (20 cells at 0.05 m, 3 at 0.4 m)
+    min_frontier_size: int | None = None
     reward: RewardWeights = field(default_factory=RewardWeights)
 
     def __post_init__(self):
@@ -102,7 +106,8 @@ class WorldConfig:
             )
         if self.frontier_pipeline not in PIPELINES:
             raise ConfigError(f"frontier_pipeline must be one of {PIPELINES}, got {self.frontier_pipeline!r}")
-        _check_int("min_frontier_size", self.min_frontier_size, 1, 10_000)
+        if self.min_frontier_size is not None:
+            _check_int("min_frontier_size", self.min_frontier_size, 1, 10_000)
         if isinstance(self.reward, dict):
             object.__setattr__(self, "reward", RewardWeights(**self.reward))
         elif not isinstance(self.reward, RewardWeights):
@@ -129,9 +134,16 @@ class WorldConfig:
             return self.dt_s
         return min(DEFAULT_TICK_S, resolution / self.speed_mps)
 
+    def frontier_cells(self, resolution: float) -> int:
+        """``min_frontier_size``, or when unset 1 m of frontier in cells of ``resolution`` m (at least 2)."""
+        if self.min_frontier_size is not None:
+            return self.min_frontier_size
+        return max(2, math.ceil(MIN_FRONTIER_M / resolution - 1e-9))
+
     def for_map(self, resolution: float) -> WorldConfig:
-        """This config with its cell-size-bound default (``dt_s``) set for maps of ``resolution`` m."""
-        return self if self.dt_s is not None else replace(self, dt_s=self.tick_s(resolution))
+        """This config with its cell-size-bound defaults (``dt_s``, ``min_frontier_size``) set for maps of
+        ``resolution`` m."""
+        return replace(self, dt_s=self.tick_s(resolution), min_frontier_size=self.frontier_cells(resolution))
 
     def time_cap_s(self, area_m2: float) -> float:
         """The simulated-time cap for a map of `area_m2`."""
