@@ -58,21 +58,15 @@ def office_plan(rng: np.random.Generator, size: int = SIZE) -> np.ndarray:
     return _walls(occ)
 
 
-def corridor_plan(rng: np.random.Generator, size: int = SIZE) -> np.ndarray:
-    """A maze of 1.2 m corridors: a random spanning tree over 9 x 9 cells of 2.4 m (size // 24 a side)."""
-    _check_size(size, CORRIDOR_MIN_SIZE, "corridor_plan")
-    cell, n = 24, size // 24  # 9 x 9 maze cells of 2.4 m at 222 cells; corridors 1.2 m wide
-    occ = np.ones((size, size), dtype=bool)
+def carve_maze(rng: np.random.Generator, n: int, open_between) -> None:
+    """A random spanning tree over n x n maze cells, depth first from (0, 0): ``open_between(r, c, r2, c2)``
+    opens cell (r, c) alone (r2, c2 = r, c) or the passage from it to its neighbour (r2, c2)."""
     seen = np.zeros((n, n), dtype=bool)
-    stack = [(0, 0)]
     seen[0, 0] = True
-
-    def carve(r0, c0, r1, c1):
-        occ[r0:r1, c0:c1] = False
-
+    stack = [(0, 0)]
     while stack:
         r, c = stack[-1]
-        carve(r * cell + 6, c * cell + 6, r * cell + 18, c * cell + 18)
+        open_between(r, c, r, c)
         nxt = [(r + dr, c + dc) for dr, dc in ((0, 1), (1, 0), (0, -1), (-1, 0))
                if 0 <= r + dr < n and 0 <= c + dc < n and not seen[r + dr, c + dc]]
         if not nxt:
@@ -80,8 +74,21 @@ def corridor_plan(rng: np.random.Generator, size: int = SIZE) -> np.ndarray:
             continue
         r2, c2 = nxt[int(rng.integers(len(nxt)))]
         seen[r2, c2] = True
-        carve(min(r, r2) * cell + 6, min(c, c2) * cell + 6, max(r, r2) * cell + 18, max(c, c2) * cell + 18)
+        open_between(r, c, r2, c2)
         stack.append((r2, c2))
+
+
+def corridor_plan(rng: np.random.Generator, size: int = SIZE) -> np.ndarray:
+    """A maze of 1.2 m corridors: a random spanning tree over 9 x 9 cells of 2.4 m (size // 24 a side)."""
+    _check_size(size, CORRIDOR_MIN_SIZE, "corridor_plan")
+    cell, n = 24, size // 24  # 9 x 9 maze cells of 2.4 m at 222 cells; corridors 1.2 m wide
+    occ = np.ones((size, size), dtype=bool)
+
+    def open_between(r, c, r2, c2):
+        occ[min(r, r2) * cell + 6:max(r, r2) * cell + 18,
+            min(c, c2) * cell + 6:max(c, c2) * cell + 18] = False
+
+    carve_maze(rng, n, open_between)
     return _walls(occ)
 
 

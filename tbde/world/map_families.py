@@ -28,7 +28,7 @@ import numpy as np
 
 from tbde.world.cells import FREE, OBSTACLE
 from tbde.world.config import WorldConfig
-from tbde.world.floor_plans import CORRIDOR_MIN_SIZE, OFFICE_MIN_SIZE, corridor_plan, office_plan
+from tbde.world.floor_plans import CORRIDOR_MIN_SIZE, OFFICE_MIN_SIZE, carve_maze, corridor_plan, office_plan
 from tbde.world.maps import GridMap, MapError, _is_int, default_n_obstacles, random_map
 from tbde.world.shortest_paths import disk_kernel, traversable_mask
 
@@ -58,8 +58,9 @@ def clutter_map(seed: int, size: int = 222) -> GridMap:
 def maze_plan(rng: np.random.Generator, size: int, passage: int = 8, wall: int = 4,
               loops: float = 0.1) -> np.ndarray:
     """A maze of ``passage``-cell corridors between ``wall``-cell walls: a random spanning tree (depth first,
-    as `corridor_plan`) over (size - wall) // (passage + wall) cells a side, centred, then each wall left
-    between two neighbouring cells opened with probability ``loops`` (a few cycles, as real floors have)."""
+    `carve_maze`, as `corridor_plan`) over (size - wall) // (passage + wall) cells a side, centred, then each
+    wall left between two neighbouring cells opened with probability ``loops`` (a few cycles, as real floors
+    have)."""
     pitch = passage + wall
     n = (size - wall) // pitch
     if n < 2:
@@ -71,21 +72,7 @@ def maze_plan(rng: np.random.Generator, size: int, passage: int = 8, wall: int =
         occ[o + min(r, r2) * pitch:o + max(r, r2) * pitch + passage,
             o + min(c, c2) * pitch:o + max(c, c2) * pitch + passage] = False
 
-    seen = np.zeros((n, n), dtype=bool)
-    seen[0, 0] = True
-    stack = [(0, 0)]
-    while stack:
-        r, c = stack[-1]
-        open_between(r, c, r, c)
-        nxt = [(r + dr, c + dc) for dr, dc in ((0, 1), (1, 0), (0, -1), (-1, 0))
-               if 0 <= r + dr < n and 0 <= c + dc < n and not seen[r + dr, c + dc]]
-        if not nxt:
-            stack.pop()
-            continue
-        r2, c2 = nxt[int(rng.integers(len(nxt)))]
-        seen[r2, c2] = True
-        open_between(r, c, r2, c2)
-        stack.append((r2, c2))
+    carve_maze(rng, n, open_between)
     extra = rng.random((n, n, 2)) < loops  # [.., 0]: to the right neighbour, [.., 1]: to the one below
     for r, c in zip(*np.nonzero(extra[:, :-1, 0]), strict=True):
         open_between(r, c, r, c + 1)  # (an opening the tree made already stays as it was)
