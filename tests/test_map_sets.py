@@ -222,3 +222,29 @@ def test_folder_maps_lists_the_sets(tmp_path, dungeon_png):
     assert identity["maps"]["format"] == "dungeon" and identity["world"]["start"] == "map"
     plain = Sweep(maps=auto, **sweep).identity()
     assert "format" not in plain["maps"] and "start" not in plain["world"]  # earlier sweeps still resume
+
+
+def test_map_pool_reads_dungeon_pixels_and_nothing_else(tmp_path, dungeon_png, compose_cfg):
+    from tbde.cli.evaluate import build_sweep
+    from tbde.evaluation.sweep import Sweep, SweepError, folder_maps, map_source
+
+    pixels = map_source(f"dungeon:{tmp_path}", 1, 0, pool=1)  # ARiADNE's pixels: 0.2 m cells
+    grid = pixels.load("img_1.png")
+    assert grid.shape == (40, 40) and grid.resolution == pytest.approx(0.2) and len(grid.start_cells) == 16
+    assert folder_maps(f"dungeon:{tmp_path}").load("img_1.png").shape == (20, 20)  # default: 2 x 2 pooled
+    sweep = dict(methods=("nearest_frontier",), team_sizes=(1,), comm_ranges_m=(5.0,), runs=1)
+    assert Sweep(maps=pixels, **sweep).identity()["maps"]["pool"] == 1  # a folder at another pool: refused
+    assert "pool" not in Sweep(maps=folder_maps(f"dungeon:{tmp_path}"), **sweep).identity()["maps"]
+    for maps in ("random", "office", "family:maze", str(tmp_path), f"houseexpo:{tmp_path}"):
+        with pytest.raises(SweepError, match="map_pool=1 is for DungeonMaps images"):
+            map_source(maps, 1, 0, pool=1)
+    cfg = compose_cfg("eval", f"maps=dungeon:{tmp_path}", "map_pool=1", "methods=[nearest_frontier]",
+                      "team_sizes=[1]")
+    assert build_sweep(cfg).maps.load("img_1.png").shape == (40, 40)
+    for bad in ("0", "65"):
+        with pytest.raises(ConfigError, match="map_pool must be null or an integer in 1..64"):
+            compose_cfg("eval", f"maps=dungeon:{tmp_path}", f"map_pool={bad}")
+    with pytest.raises(Exception, match="map_pool"):  # the schema's type check (OmegaConf) names it too
+        compose_cfg("eval", f"maps=dungeon:{tmp_path}", "map_pool=true")
+    sim = compose_cfg("sim", f"maps=dungeon:{tmp_path}", "map_pool=1")
+    assert sim.map_pool == 1

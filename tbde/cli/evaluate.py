@@ -27,7 +27,7 @@ COMMAND = "tbde-eval"
 
 
 def build_sweep(cfg: EvalConfig) -> Sweep:
-    maps = map_source(cfg.maps, cfg.n_maps, cfg.map_seed, cfg.map_size)
+    maps = map_source(cfg.maps, cfg.n_maps, cfg.map_seed, cfg.map_size, cfg.map_pool)
     methods, params = list(cfg.methods), {}
     if cfg.method is not None:  # the method under study: its settings, and in the sweep
         name, values = method_params(cfg.method)

@@ -25,7 +25,7 @@ COMMAND = "tbde-sim"
 
 
 def build_sweep(cfg: SimRunConfig) -> SimSweep:
-    maps = map_source(cfg.maps, cfg.n_maps, cfg.map_seed)
+    maps = map_source(cfg.maps, cfg.n_maps, cfg.map_seed, pool=cfg.map_pool)
     need(not cfg.checkpoint or "tbde_net" in cfg.methods, "checkpoint",
          f"given with tbde_net among the methods {list(cfg.methods)} (it is tbde_net's checkpoint)",
          cfg.checkpoint)

@@ -22,6 +22,13 @@ def check_launcher(launcher: str, ray: RayConfig) -> None:
         raise ConfigError('launcher=ray needs Ray, which is not installed: pip install "tbde[ray]"')
 
 
+def check_map_pool(pool) -> None:
+    """``map_pool`` (tbde-eval, tbde-sim): null or DungeonMaps image pixels per cell side."""
+    ok = pool is None or (isinstance(pool, int) and not isinstance(pool, bool) and 1 <= pool <= 64)
+    need(ok, "map_pool", "null or an integer in 1..64 (DungeonMaps image pixels per cell side, for "
+         "maps=dungeon:<folder>)", pool)
+
+
 @dataclass
 class ProtocolConfig:
     """A named sweep (``protocol=quick`` / ``protocol=paper``; ``protocol=ariadne`` / ``marvel`` also set
@@ -47,6 +54,9 @@ class EvalConfig:
     runs: int = 2
     map_seed: int = 1000000  # evaluation maps: seeds kept apart from training (0..999999)
     map_size: int = 222
+    # maps=dungeon:<folder>: image pixels per cell side (null: 2, the 0.4 m cells of MARVEL's and DARE's test
+    # sets; 1: ARiADNE's and IR2's pixels, 0.2 m)
+    map_pool: int | None = None
     start_seed: int = 0  # base of the paired start seeds
     # The method under study (``method=<name> method.<param>=...``): added to the sweep with these settings.
     method: Any = None
@@ -71,6 +81,7 @@ class EvalConfig:
         need(self.n_maps >= 1, "n_maps", ">= 1", self.n_maps)
         need(self.runs >= 1, "runs", ">= 1", self.runs)
         need(self.map_size >= 16, "map_size", ">= 16", self.map_size)
+        check_map_pool(self.map_pool)
         need(self.workers >= 1, "workers", ">= 1", self.workers)
         labels = []
         for item in self.checkpoints:

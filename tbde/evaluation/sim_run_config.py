@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from tbde.config import RayConfig, need, seed_field
-from tbde.evaluation.config import check_launcher
+from tbde.evaluation.config import check_launcher, check_map_pool
 from tbde.physics.sim_config import SimConfig
 
 
@@ -19,6 +19,7 @@ class SimRunConfig:
     maps: str = "office"
     n_maps: int = 10  # office / random maps (a folder: all of its maps)
     map_seed: int = 4_000_000  # first map seed, apart from training (0..999 999) and tbde-eval's maps
+    map_pool: int | None = None  # maps=dungeon:<folder>: image pixels per cell side (null: 2; as tbde-eval's)
     runs: int = 1  # start draws per map
     start_seed: int = 0
     # None: nearest_frontier if among methods, else the first of methods
@@ -49,6 +50,7 @@ class SimRunConfig:
             self.maps,
         )
         need(isinstance(self.n_maps, int) and self.n_maps >= 1, "n_maps", "an integer >= 1", self.n_maps)
+        check_map_pool(self.map_pool)
         need(isinstance(self.runs, int) and self.runs >= 1, "runs", "an integer >= 1", self.runs)
         need(isinstance(self.workers, int) and self.workers >= 1, "workers", "an integer >= 1", self.workers)
         need(len(self.methods) > 0, "methods", "a non-empty list of method names", self.methods)

@@ -75,11 +75,13 @@ class MapSource:
     size: int = 222
     map_format: str = "auto"  # a folder's files: `load_map`'s format
     family: str = ""  # kind "family": its name in `tbde.world.map_families.FAMILIES`
+    pool: int | None = None  # format "dungeon": image pixels per cell side (None: the loader's default, 2)
 
     def load(self, map_id: str) -> GridMap:
         # a map file written anew is loaded anew (the cache would serve the old grid to this process)
         stamp = _stamp(pathlib.Path(self.folder) / map_id) if self.kind == "folder" else ()
-        return _load_map(self.kind, self.folder, self.size, map_id, stamp, self.map_format, self.family)
+        return _load_map(self.kind, self.folder, self.size, map_id, stamp, self.map_format, self.family,
+                         self.pool)
 
 
 def _stamp(path: pathlib.Path) -> tuple:
@@ -105,14 +107,14 @@ def _stamp(path: pathlib.Path) -> tuple:
 
 @lru_cache(maxsize=256)
 def _load_map(kind: str, folder: str | None, size: int, map_id: str, stamp: tuple = (),
-              map_format: str = "auto", family: str = "") -> GridMap:
+              map_format: str = "auto", family: str = "", pool: int | None = None) -> GridMap:
     if kind == "random":
         return random_map(int(map_id), size=size)
     if kind == "office":
         return office_map(int(map_id))
     if kind == "family":
         return family_map(family, int(map_id), size)
-    return load_map(pathlib.Path(folder) / map_id, format=map_format)
+    return load_map(pathlib.Path(folder) / map_id, format=map_format, pool=pool)
 
 
 def random_maps(n_maps: int, first_seed: int, size: int = 222) -> MapSource:
@@ -139,25 +141,31 @@ def family_maps(family: str, n_maps: int, first_seed: int, size: int = 222) -> M
     return MapSource("family", tuple(str(first_seed + i) for i in range(n_maps)), size=size, family=family)
 
 
-def map_source(maps: str, n_maps: int, first_seed: int, size: int = 222) -> MapSource:
+def map_source(maps: str, n_maps: int, first_seed: int, size: int = 222, pool: int | None = None
+               ) -> MapSource:
     """The maps a command line names: ``random``, ``office``, ``family:<name>`` (generated, ``n_maps`` from
     seed ``first_seed``, ``size`` cells a side where the generator takes one) or a folder of map files
-    (``[<format>:]<folder>``, `folder_maps`)."""
+    (``[<format>:]<folder>``, `folder_maps`; ``pool``: a DungeonMaps folder's pixels per cell side)."""
+    if pool is not None and (maps in ("random", "office") or maps.startswith("family:")):
+        raise SweepError(f"map_pool={pool} is for DungeonMaps images (maps=dungeon:<folder>), not "
+                         f"generated maps (maps={maps})")
     if maps == "random":
         return random_maps(n_maps, first_seed, size)
     if maps == "office":
         return office_maps(n_maps, first_seed)
     if maps.startswith("family:"):
         return family_maps(maps.partition(":")[2], n_maps, first_seed, size)
-    return folder_maps(maps)
+    return folder_maps(maps, pool=pool)
 
 
-def folder_maps(folder: str | os.PathLike, map_format: str | None = None) -> MapSource:
+def folder_maps(folder: str | os.PathLike, map_format: str | None = None, pool: int | None = None
+                ) -> MapSource:
     """Every map file of a folder (a ROS yaml, not the image it names), read with `load_map`'s ``format``.
 
     ``map_format`` None: ``auto`` (by extension: images, ROS yaml, HouseExpo json), or the format a
     ``<format>:`` prefix of ``folder`` names, so that the command line can say it: ``maps=dungeon:<folder>``
     lists the folder's images and reads them as DungeonMaps (``maps=houseexpo:<folder>``: its json files).
+    ``pool``: DungeonMaps image pixels per cell side (None: `tbde.world.map_sets.load_dungeon`'s 2).
     """
     if map_format is None:
         prefix, sep, rest = str(folder).partition(":")
@@ -165,6 +173,9 @@ def folder_maps(folder: str | os.PathLike, map_format: str | None = None) -> Map
         map_format, folder = (prefix, rest) if named else ("auto", folder)
     if map_format not in MAP_FORMATS:
         raise SweepError(f"map_format must be one of {list(MAP_FORMATS)}, got {map_format!r}")
+    if pool is not None and map_format != "dungeon":
+        raise SweepError(f"map_pool={pool} is for DungeonMaps images (maps=dungeon:<folder>), not "
+                         f"{map_format} maps")
     path = pathlib.Path(folder)
     if not path.is_dir():
         raise SweepError(f"maps folder {path} does not exist")
@@ -184,7 +195,7 @@ def folder_maps(folder: str | os.PathLike, map_format: str | None = None) -> Map
     if not names:
         what = "map images, ROS yaml or HouseExpo json" if map_format == "auto" else f"{map_format} map"
         raise SweepError(f"maps folder {path} has no {what} files ({', '.join(suffixes)})")
-    source = MapSource("folder", tuple(names), folder=str(path), map_format=map_format)
+    source = MapSource("folder", tuple(names), folder=str(path), map_format=map_format, pool=pool)
     shapes = set()
     for name in names:
         try:
@@ -262,6 +273,8 @@ class Sweep:
         maps = {"kind": self.maps.kind, "folder": self.maps.folder, "size": self.maps.size}
         if getattr(self.maps, "map_format", "auto") != "auto":
             maps["format"] = self.maps.map_format
+        if getattr(self.maps, "pool", None) is not None:  # (absent: the default, as before it was a setting)
+            maps["pool"] = self.maps.pool
         return {
             "maps": maps,
             "world": json.loads(json.dumps(world, default=str)),
