@@ -4,7 +4,9 @@ Measures, and prints as JSON on the last line:
 - policy latency per decision: one robot's actor (trunk + LSTM + map head + masked argmax) on its
   observation, batch 1, on ``--latency-threads`` CPU threads (default 1) or the GPU;
 - the team's actor step in the collector (every robot's policy, as in training);
-- seconds per MADDPG update (batch ``--batch`` = slices x ``--slice-len``) on ``--threads``;
+- seconds per MADDPG update (batch ``--batch`` = slices x ``--slice-len``) on ``--threads``; for the
+  per-candidate form also with the actor's towers on every robot's rows (``update_s_batch_all_rows``: the
+  cost before `tbde.networks.agents.only_rows`), timed interleaved with the default;
 - memory per stored transition in the compact replay buffer (both observations, LSTM state);
 - episodes per hour = 3600 / (decision steps per episode x (env step + team actor step)
   + updates per episode x update time), with the nearest-frontier decision count on these maps.
@@ -12,11 +14,13 @@ Measures, and prints as JSON on the last line:
     python bench/train_cost.py                      # the paper's configuration on this CPU
     python bench/train_cost.py --device cuda        # the same on a GPU
     python bench/train_cost.py --preset cpu_small   # the small preset's sizes
+    python bench/train_cost.py --preset paper_tbde --slice-len 16   # TBDE-Net's pointer, MADDPG's form
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import time
 
@@ -31,8 +35,8 @@ from tbde.cli.configs import CONFIG_DIR  # also registers the config schemas
 from tbde.envs.torchrl_env import ExplorationEnv
 from tbde.methods import NearestFrontier
 from tbde.methods.episode import run_episode
-from tbde.networks import find_lstm, primer, uses_distances
-from tbde.networks.factory import build_actor_critic
+from tbde.networks import find_lstm, primer
+from tbde.networks.factory import build_actor_critic, build_critic, env_options
 from tbde.objectives import MADDPGLoss
 from tbde.training.replay import make_replay_buffer, mark_segments
 from tbde.world import ExplorationWorld, random_map
@@ -84,7 +88,7 @@ def main() -> None:
 
     maps = [random_map(s, size=size) for s in range(3)]
     env = TransformedEnv(
-        ExplorationEnv(maps, world_cfg, seed=0, distances=uses_distances(actor)),
+        ExplorationEnv(maps, world_cfg, seed=0, **dataclasses.asdict(env_options(model))),
         Compose(InitTracker(), *([primer(actor, n)] if find_lstm(actor) is not None else [])),
     )
     with torch.no_grad():
@@ -126,16 +130,22 @@ def main() -> None:
 
     # update time
     torch.set_num_threads(args.threads)
+    options = env_options(model)
+    if options.candidates and cfg.algo.actor_loss in ("auto", "expected"):  # the critic the trainer builds
+        critic = build_critic(model, (size, size), n, per_candidate=True).to(dev)
     loss = MADDPGLoss(actor, critic, cfg.algo)
+    loss.set_reference()  # the KL term's pass runs when algo.kl_coeff > 0
     opt = torch.optim.Adam(loss.parameters(), lr=1e-3)
 
-    def update():
+    def update(rows_only: bool = True):
+        loss.deciding_rows_only = rows_only
         out = loss(rb.sample().to(dev))
         opt.zero_grad()
         (out["loss_actor"] + out["loss_value"]).backward()
         opt.step()
 
-    upd = timed(update, args.updates, sync)
+    both = [timed(lambda r=r: update(r), 1, sync) for _ in range(args.updates) for r in (True, False)]
+    upd, upd_all = float(np.median(both[0::2])), float(np.median(both[1::2]))
     fpb, upb = int(cfg.collector.frames_per_batch), cfg.algo.updates_per_batch
     per_episode = decisions * (env_step + team) + decisions / fpb * upb * upd
     res = {
@@ -148,6 +158,7 @@ def main() -> None:
         "latency_threads": args.latency_threads,
         "team_actor_step_ms": round(team * 1e3, 2),
         "update_s_batch": round(upd, 3),
+        "update_s_batch_all_rows": round(upd_all, 3),
         "batch": args.batch,
         "update_threads": args.threads,
         "bytes_per_transition_stored": int(per_transition),

@@ -14,6 +14,7 @@ from tbde.envs.torchrl_env import ExplorationEnv
 from tbde.networks.candidate_q import CANDIDATE_Q_IN_KEYS
 from tbde.networks.config import CandidatesConfig, TBDENetConfig
 from tbde.networks.factory import action_mask_key, build_actor, build_critic
+from tbde.networks.memory import primer
 from tbde.objectives import MADDPGLoss
 from tbde.training.exploration import EpsilonActions
 from tbde.training.replay import make_replay_buffer, mark_segments
@@ -170,3 +171,56 @@ def test_epsilon_actions_draw_uniformly_from_the_mask_for_deciding_robots_only()
     assert EpsilonActions(0.0, keys.ACTION_MASK)(td).get(keys.ACTION).tolist() == [5, 1, 9]
     with pytest.raises(ValueError, match="epsilon must be in"):
         EpsilonActions(1.5, keys.ACTION_MASK)
+
+
+@pytest.mark.parametrize("model", ["pointer", "pointer_per_robot"])
+def test_the_deciding_rows_alone_give_the_same_losses_and_gradients(tiny_maps, tiny_world, model):
+    """The per-candidate form runs TBDE-Net's towers on the deciding robots' rows only (only_rows): its losses
+    and gradients are those of the forward over every robot, and its towers see one row per decision.
+    (The candidate ranker has no per-robot towers: one network over the team.)"""
+    from tbde.networks.agents import AgentStack
+
+    torch.manual_seed(0)
+    shared = model != "pointer_per_robot"
+    cfg = TBDENetConfig(d_model=16, n_layers=1, n_heads=2, mlp_hidden=[16], head_type="pointer", candidates=8,
+                        lstm_hidden=8, share_params=shared)
+    actor, critic = build_actor(cfg, (40, 40), 3), build_critic(cfg, (40, 40), 3, per_candidate=True)
+    env = TransformedEnv(ExplorationEnv(tiny_maps, tiny_world(n_robots=3), seed=0, candidates=8, turns=True),
+                         InitTracker())
+    env.append_transform(primer(actor, 3))
+    replay = make_replay_buffer(256, batch_size=32, slice_len=4, map_shape=(40, 40), seed=0)
+    with torch.no_grad():  # as the collectors run it: no graph in the stored recurrent states
+        replay.extend(mark_segments(env.rollout(64, actor, break_when_any_done=False)))
+    batch = replay.sample()
+    acting = batch.get(keys.ACTING).squeeze(-1)
+    assert 0 < acting.sum() < acting.numel()  # in turn: some robots of each step wait
+
+    loss = MADDPGLoss(actor, critic, actor_loss="expected", entropy_coeff=0.01, kl_coeff=0.5)
+    loss.set_reference()
+    seen = []  # the rows each copy of the actor's first tower ran on
+    stack = next(m for m in actor.modules() if isinstance(m, AgentStack))
+    fd = stack.feature_dims
+    hooks = [c.register_forward_hook(lambda m, args, out: seen.append(args[0].shape[:-fd].numel()))
+             for c in stack.copies]
+
+    def run(rows_only):
+        loss.deciding_rows_only = rows_only
+        for p in loss.parameters():
+            p.grad = None
+        seen.clear()
+        out = loss(batch.clone())
+        (out["loss_actor"] + out["loss_value"]).backward()
+        grads = {n: p.grad.clone() for n, p in loss.named_parameters() if p.grad is not None}
+        return out, grads, list(seen)
+
+    full, g_full, shapes_full = run(False)
+    rows, g_rows, shapes_rows = run(True)
+    for h in hooks:
+        h.remove()
+    for key in ("loss_actor", "loss_value", "entropy", "q_spread"):
+        torch.testing.assert_close(rows[key], full[key], rtol=1e-5, atol=1e-6)
+    assert g_rows.keys() == g_full.keys() and len(g_full) > 0
+    for name in g_full:
+        torch.testing.assert_close(g_rows[name], g_full[name], rtol=1e-4, atol=1e-6)
+    # the towers ran on the deciding rows alone: each of the three actor passes (online, target, reference)
+    assert sum(shapes_rows) < sum(shapes_full) / 2

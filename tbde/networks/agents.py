@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import contextlib
+from collections.abc import Callable, Iterator
 
 import torch
 from torch import nn
@@ -17,9 +18,12 @@ class AgentStack(nn.Module):
 
     ``active`` (set only by ``tbde.networks.inference.fast_inference``, never in training): the
     agents whose outputs are used; only their rows run and the others' outputs are zeros.
+    ``rows`` (set only by `only_rows`, for a loss that reads the deciding robots alone): bool over the
+    input's leading dims, agent dim included; the copies run on those rows only, zeros elsewhere.
     """
 
     active: tuple[int, ...] | None = None
+    rows: torch.Tensor | None = None
 
     def __init__(self, make: Callable[[], nn.Module], n_agents: int, shared: bool, feature_dims: int):
         super().__init__()
@@ -38,6 +42,8 @@ class AgentStack(nn.Module):
         d = x.dim() - self.feature_dims - 1
         if self.active is not None:
             return self._active_only(d, x, *extra)
+        if self.rows is not None:
+            return self._rows_only(d, x, *extra)
         if self.shared:
             return self.copies[0](x, *extra)
         if d < 0 or x.shape[d] != self.n_agents:
@@ -48,6 +54,19 @@ class AgentStack(nn.Module):
         # unbind: one backward op (a stack) instead of n full-size zero-filled select gradients
         parts = zip(*(t.unbind(d) for t in (x, *extra)), strict=True)
         return torch.stack([m(*xi) for m, xi in zip(self.copies, parts, strict=True)], dim=d)
+
+    def _rows_only(self, d: int, *inputs: torch.Tensor) -> torch.Tensor:
+        """Each copy on its agent's rows of ``rows`` (over the leading dims), zeros for the others."""
+        lead = inputs[0].shape[:d + 1]
+        if tuple(self.rows.shape) != tuple(lead):
+            raise ValueError(f"only_rows: rows of shape {tuple(self.rows.shape)} for inputs whose leading "
+                             f"dims are {tuple(lead)}")
+        if self.shared:
+            return _on_rows(self.copies[0], inputs, self.rows)
+        if lead[d] != self.n_agents:
+            raise ValueError(f"expected an agent dim of size {self.n_agents}, got {tuple(inputs[0].shape)}")
+        return torch.stack([_on_rows(m, [t.select(d, i) for t in inputs], self.rows.select(d, i))
+                            for i, m in enumerate(self.copies)], dim=d)
 
     def _active_only(self, d: int, *inputs: torch.Tensor) -> torch.Tensor:
         """The outputs of the ``active`` agents' rows, zeros for the others."""
@@ -62,3 +81,30 @@ class AgentStack(nn.Module):
         ys = {i: self.copies[i](*parts[i]) for i in self.active}
         zero = torch.zeros_like(next(iter(ys.values())))
         return torch.stack([ys.get(i, zero) for i in range(n)], dim=d)
+
+
+def _on_rows(module: nn.Module, inputs, rows: torch.Tensor) -> torch.Tensor:
+    """``module`` on the rows where ``rows`` (bool over the inputs' leading dims) is true, zeros elsewhere."""
+    idx = rows.reshape(-1).nonzero().squeeze(-1)
+    some = idx.numel() > 0  # none: one row runs for the output's shape, and every output is zero
+    pick = idx if some else idx.new_zeros(1)
+    n = rows.dim()
+    y = module(*(t.reshape(-1, *t.shape[n:]).index_select(0, pick) for t in inputs))
+    out = y.new_zeros(rows.numel(), *y.shape[1:])
+    return (out.index_copy(0, idx, y) if some else out).reshape(*rows.shape, *y.shape[1:])
+
+
+@contextlib.contextmanager
+def only_rows(module: nn.Module, rows: torch.Tensor | None) -> Iterator[nn.Module]:
+    """Within the block, every `AgentStack` of ``module`` runs on the rows where ``rows`` (bool over its
+    inputs' leading dims, agent dim included) is true, zeros elsewhere: for a loss that reads only the
+    deciding robots' outputs (with decisions in turn, one robot of n), exact for those rows, n times less
+    work. None: every row, as outside the block."""
+    stacks = [] if rows is None else [m for m in module.modules() if isinstance(m, AgentStack)]
+    for m in stacks:
+        m.rows = rows
+    try:
+        yield module
+    finally:
+        for m in stacks:
+            m.__dict__.pop("rows", None)  # back to the class default

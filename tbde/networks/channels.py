@@ -81,12 +81,16 @@ class PolicyChannels(nn.Module):
         self.distance_scale = distance_scale
         self.n_layers = len(POLICY_LAYERS) + int(self.distances)
 
-    def forward(self, local_map, cell, teammate_cell, teammate_goal, action_mask, target_distance=None):
+    def forward(self, local_map, cell, teammate_cell, teammate_goal, action_mask, target_distance=None,
+                agent=None):
+        """``agent`` (R,): the robots' indices when the inputs are R rows picked out of the team (no agent
+        dim: local_map (R, H, W), teammate_* (R, n, 2)), so that each row skips its own teammate entry."""
         h, w = local_map.shape[-2:]
-        n = local_map.shape[-3]
+        n = teammate_cell.shape[-2]
         lead = local_map.shape[:-2]
         own = _one_hot_cells(cell.unsqueeze(-2), _valid(cell, h, w).unsqueeze(-1), h, w)
-        others = _not_self(n, local_map.device)
+        others = (_not_self(n, local_map.device) if agent is None
+                  else agent.unsqueeze(-1) != torch.arange(n, device=local_map.device))
         mates = _one_hot_cells(teammate_cell, _valid(teammate_cell, h, w) & others, h, w)
         goals = _one_hot_cells(teammate_goal, _valid(teammate_goal, h, w) & others, h, w)
         flat = [own, action_mask.to(torch.float32), mates, goals]

@@ -70,9 +70,30 @@ class PointerTrunk(nn.Module):
         return self.encoders[0]
 
     def forward(self, *obs):
+        if self.encoders.rows is not None and self.encoders.shared:
+            return self._deciding_rows(self.encoders.rows, obs)
         tokens = self.encoders(self.channels(*obs))
-        pooled = tokens.flatten(-2) if self.pool == "flatten" else tokens.mean(-2)
-        return self.mlps(pooled), tokens
+        return self.mlps(self._pooled(tokens)), tokens
+
+    def _pooled(self, tokens):
+        return tokens.flatten(-2) if self.pool == "flatten" else tokens.mean(-2)
+
+    def _deciding_rows(self, rows: torch.Tensor, obs):
+        """Under `only_rows`: the channels too (the largest tensors) on the deciding rows alone, zeros for
+        the others; ``rows`` bool (..., n) over the observations' leading dims."""
+        n, lead = rows.shape[-1], rows.shape
+        idx = rows.reshape(-1).nonzero().squeeze(-1)
+        some = idx.numel() > 0  # none: one row runs for the shapes, every output is zero
+        pick = idx if some else idx.new_zeros(1)
+        sel = [None if t is None else t.reshape(-1, *t.shape[rows.dim():]).index_select(0, pick) for t in obs]
+        tokens = self.encoders[0](self.channels(*sel, agent=pick % n))
+        emb = self.mlps[0](self._pooled(tokens))
+
+        def back(y):
+            out = y.new_zeros(rows.numel(), *y.shape[1:])
+            return (out.index_copy(0, idx, y) if some else out).reshape(*lead, *y.shape[1:])
+
+        return back(emb), back(tokens)
 
 
 class PointerScores(nn.Module):

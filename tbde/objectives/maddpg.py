@@ -56,6 +56,7 @@ from torchrl.objectives import LossModule, ValueEstimators
 from torchrl.objectives.value import TD0Estimator, TDLambdaEstimator
 
 from tbde.envs import keys
+from tbde.networks.agents import only_rows
 from tbde.objectives.config import MADDPGConfig
 
 # The estimator reads these from the small TensorDict ``_target`` builds (never from the batch).
@@ -167,6 +168,9 @@ class MADDPGLoss(LossModule):
 
     tensor_keys: _AcceptedKeys
     default_keys = _AcceptedKeys
+    #: the per-candidate form reads the deciding robots' policies alone: the actor's towers run on their rows
+    #: only (`tbde.networks.agents.only_rows`; exact, n times less work with decisions in turn)
+    deciding_rows_only = True
     default_value_estimator = ValueEstimators.TD0
     actor_network: TensorDictModule
     value_network: TensorDictModule
@@ -298,7 +302,11 @@ class MADDPGLoss(LossModule):
         """(log pi over each robot's candidates (B, T, n, k), 0 on padding (pi is 0 there: read it
         through ``mask``); whether the robot decides with at least one candidate (B, T, n))."""
         k = self.tensor_keys
-        out = self._actor_logits(td, params, greedy=True)
+        acting = td.get(k.acting).squeeze(-1)
+        sub = td.select(*self.actor_network.in_keys, strict=False)
+        with (params.to_module(self.actor_network), set_recurrent_mode(True),
+              only_rows(self.actor_network, acting if self.deciding_rows_only else None)):
+            out = self.actor_network.get_dist_params(sub)  # the logits alone: no distribution over H*W
         cells, mask = td.get(keys.CANDIDATE_CELLS), td.get(keys.CANDIDATE_MASK)
         logits = out.get(k.logits).gather(-1, cells.clamp(min=0))
         deciding = td.get(k.acting).squeeze(-1) & mask.any(-1)
