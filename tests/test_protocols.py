@@ -189,3 +189,11 @@ def test_a_protocol_run_writes_the_new_columns(tmp_path, monkeypatch, protocol):
         assert 0 <= float(r["max_robot_90_m"]) <= float(r["distance_90_m"]) <= float(r["distance_m"])
     anchors = (out / "anchors.md").read_text()
     assert f"| {team} | nearest_frontier | 2 | 100% |" in anchors
+
+
+def test_a_protocols_map_format_is_checked_by_name(compose_cfg):
+    for bad in ("-1", "auto", "png"):
+        with pytest.raises(ConfigError, match="protocol.map_format must be one of"):
+            compose_cfg("eval", f"protocol.map_format={bad}")
+    cfg = compose_cfg("eval", "protocol.map_format=houseexpo", "maps=houseexpo:/maps")
+    assert cfg.protocol.map_format == "houseexpo"

@@ -9,6 +9,7 @@ from typing import Any
 from tbde.config import ConfigError, RayConfig, need, one_of, seed_field
 from tbde.evaluation.video import check_video_path
 from tbde.world.config import WorldConfig
+from tbde.world.map_files import MAP_FORMATS
 
 #: where the episodes of tbde-eval and tbde-sim run: this machine (``workers=`` processes) or Ray tasks
 LAUNCHERS = ("local", "ray")
@@ -41,6 +42,10 @@ class ProtocolConfig:
     runs: int = 2
     # the map convention the protocol is defined on (`load_map`'s format); when set, maps= is <format>:<dir>
     map_format: str | None = None
+
+    def __post_init__(self):
+        if self.map_format is not None:
+            one_of("protocol.map_format", self.map_format, [f for f in MAP_FORMATS if f != "auto"] + [None])
 
 
 @dataclass
