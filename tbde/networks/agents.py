@@ -62,10 +62,10 @@ class AgentStack(nn.Module):
             raise ValueError(f"only_rows: rows of shape {tuple(self.rows.shape)} for inputs whose leading "
                              f"dims are {tuple(lead)}")
         if self.shared:
-            return _on_rows(self.copies[0], inputs, self.rows)
+            return on_rows(self.copies[0], inputs, self.rows)
         if lead[d] != self.n_agents:
             raise ValueError(f"expected an agent dim of size {self.n_agents}, got {tuple(inputs[0].shape)}")
-        return torch.stack([_on_rows(m, [t.select(d, i) for t in inputs], self.rows.select(d, i))
+        return torch.stack([on_rows(m, [t.select(d, i) for t in inputs], self.rows.select(d, i))
                             for i, m in enumerate(self.copies)], dim=d)
 
     def _active_only(self, d: int, *inputs: torch.Tensor) -> torch.Tensor:
@@ -83,15 +83,22 @@ class AgentStack(nn.Module):
         return torch.stack([ys.get(i, zero) for i in range(n)], dim=d)
 
 
-def _on_rows(module: nn.Module, inputs, rows: torch.Tensor) -> torch.Tensor:
-    """``module`` on the rows where ``rows`` (bool over the inputs' leading dims) is true, zeros elsewhere."""
+def on_rows(fn: Callable, inputs, rows: torch.Tensor, with_index: bool = False):
+    """``fn`` on the rows where ``rows`` (bool over the inputs' leading dims) is true, zeros elsewhere; its
+    output (a tensor or a tuple of tensors) scattered back to every row. ``with_index``: ``fn`` also gets
+    the picked rows' flat indices (R,) as its last argument. None inputs pass through as None."""
     idx = rows.reshape(-1).nonzero().squeeze(-1)
     some = idx.numel() > 0  # none: one row runs for the output's shape, and every output is zero
     pick = idx if some else idx.new_zeros(1)
     n = rows.dim()
-    y = module(*(t.reshape(-1, *t.shape[n:]).index_select(0, pick) for t in inputs))
-    out = y.new_zeros(rows.numel(), *y.shape[1:])
-    return (out.index_copy(0, idx, y) if some else out).reshape(*rows.shape, *y.shape[1:])
+    picked = [None if t is None else t.reshape(-1, *t.shape[n:]).index_select(0, pick) for t in inputs]
+    out = fn(*picked, pick) if with_index else fn(*picked)
+
+    def back(y):
+        full = y.new_zeros(rows.numel(), *y.shape[1:])
+        return (full.index_copy(0, idx, y) if some else full).reshape(*rows.shape, *y.shape[1:])
+
+    return tuple(back(y) for y in out) if isinstance(out, tuple) else back(out)
 
 
 @contextlib.contextmanager

@@ -40,7 +40,7 @@ from tbde.envs.keys import (
     MEMORY,
     PATCH_TOKENS,
 )
-from tbde.networks.agents import AgentStack
+from tbde.networks.agents import AgentStack, on_rows
 from tbde.networks.channels import PolicyChannels
 from tbde.networks.layers import make_mlp, masked_actor, scatter_to_cells
 from tbde.networks.memory import AgentLSTM
@@ -81,19 +81,14 @@ class PointerTrunk(nn.Module):
     def _deciding_rows(self, rows: torch.Tensor, obs):
         """Under `only_rows`: the channels too (the largest tensors) on the deciding rows alone, zeros for
         the others; ``rows`` bool (..., n) over the observations' leading dims."""
-        n, lead = rows.shape[-1], rows.shape
-        idx = rows.reshape(-1).nonzero().squeeze(-1)
-        some = idx.numel() > 0  # none: one row runs for the shapes, every output is zero
-        pick = idx if some else idx.new_zeros(1)
-        sel = [None if t is None else t.reshape(-1, *t.shape[rows.dim():]).index_select(0, pick) for t in obs]
-        tokens = self.encoders[0](self.channels(*sel, agent=pick % n))
-        emb = self.mlps[0](self._pooled(tokens))
+        n = rows.shape[-1]
 
-        def back(y):
-            out = y.new_zeros(rows.numel(), *y.shape[1:])
-            return (out.index_copy(0, idx, y) if some else out).reshape(*lead, *y.shape[1:])
+        def trunk(*picked_obs_and_index):
+            *picked, index = picked_obs_and_index
+            tokens = self.encoders[0](self.channels(*picked, agent=index % n))
+            return self.mlps[0](self._pooled(tokens)), tokens
 
-        return back(emb), back(tokens)
+        return on_rows(trunk, obs, rows, with_index=True)
 
 
 class PointerScores(nn.Module):

@@ -309,7 +309,7 @@ class MADDPGLoss(LossModule):
             out = self.actor_network.get_dist_params(sub)  # the logits alone: no distribution over H*W
         cells, mask = td.get(keys.CANDIDATE_CELLS), td.get(keys.CANDIDATE_MASK)
         logits = out.get(k.logits).gather(-1, cells.clamp(min=0))
-        deciding = td.get(k.acting).squeeze(-1) & mask.any(-1)
+        deciding = acting & mask.any(-1)
         logits = logits.masked_fill(~mask, float("-inf"))
         logp = torch.log_softmax(logits.masked_fill(~deciding.unsqueeze(-1), 0.0), -1)
         return logp.masked_fill(~mask, 0.0), deciding  # 0, not -inf, on padding: no NaN gradient
