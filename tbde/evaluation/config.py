@@ -44,8 +44,7 @@ class ProtocolConfig:
     map_format: str | None = None
 
     def __post_init__(self):
-        if self.map_format is not None:
-            one_of("protocol.map_format", self.map_format, [f for f in MAP_FORMATS if f != "auto"] + [None])
+        one_of("protocol.map_format", self.map_format, [f for f in MAP_FORMATS if f != "auto"] + [None])
 
 
 @dataclass
