@@ -34,6 +34,9 @@ class WarmStartConfig:
     batch_size: int = 64
     capacity: int = 20000  # decisions kept (reservoir sampling over all seen)
     team_sizes: list[int] = field(default_factory=list)  # drawn per episode (empty: env.n_robots)
+    # > 0: the teacher looks ahead (tbde.training.rollout_teacher): its best `rollouts` targets per decision
+    # are each run to the episode's end on the ground truth, and the fastest is the label (privileged)
+    rollouts: int = 0
 
     def __post_init__(self):
         need(self.episodes >= 0, "trainer.warm_start.episodes", ">= 0 (0: off)", self.episodes)
@@ -46,6 +49,8 @@ class WarmStartConfig:
              self.capacity)
         need(all(1 <= n <= 8 for n in self.team_sizes), "trainer.warm_start.team_sizes", "sizes in 1..8",
              self.team_sizes)
+        need(0 <= self.rollouts <= 32, "trainer.warm_start.rollouts", "in 0..32 (0: the teacher as it is)",
+             self.rollouts)
 
 
 @dataclass

@@ -1,4 +1,5 @@
-"""Behaviour-cloning warm start by DAgger (Ross et al. 2011) over a classical teacher.
+"""Behaviour-cloning warm start by DAgger (Ross et al. 2011) over a classical teacher (or that teacher
+improved by rollouts on the ground truth: ``tbde.training.rollout_teacher``).
 
 Episodes on the training maps are driven by a mixture of the teacher and the learner (the
 teacher's share falls from 1 to 0 over ``beta_episodes``); at every decision each acting robot's
@@ -23,6 +24,7 @@ from tbde.envs.keys import ACTING, ACTION_MASK, LOGITS
 from tbde.envs.observation import observation_tensordict, observe
 from tbde.envs.schema import EnvOptions
 from tbde.methods import PolicyMethod, make_method
+from tbde.training.rollout_teacher import RolloutTeacher
 from tbde.world.candidate_tokens import CandidateBuilder
 from tbde.world.config import WorldConfig
 from tbde.world.maps import GridMap
@@ -65,8 +67,10 @@ class DAggerWarmStart:
 
     def __init__(self, maps: list[GridMap], world: WorldConfig, teacher: str, candidates: int, episodes: int,
                  beta_episodes: int, updates_per_episode: int, batch_size: int, capacity: int, seed: int,
-                 mask_key=ACTION_MASK, team_sizes=(), progress: bool = False, turns: bool = True):
+                 mask_key=ACTION_MASK, team_sizes=(), progress: bool = False, turns: bool = True,
+                 rollouts: int = 0):
         self.maps, self.world, self.teacher_name = maps, world, teacher
+        self.rollouts = rollouts  # > 0: the teacher looks ahead over that many targets (RolloutTeacher)
         self.candidates, self.episodes, self.beta_episodes = candidates, episodes, max(1, beta_episodes)
         self.updates, self.batch_size, self.capacity = updates_per_episode, batch_size, capacity
         self.rng = random.Random(seed)
@@ -84,6 +88,8 @@ class DAggerWarmStart:
                                  dataclasses.replace(self.world, n_robots=n))
         world.reset(seed=self.seed * 100_003 + k)
         teacher = make_method(self.teacher_name)
+        if self.rollouts:
+            teacher = RolloutTeacher(teacher, self.rollouts)
         teacher.reset(world.n)
         learner = PolicyMethod.from_policy(actor, world.n, (world.h, world.w),
                                            options=EnvOptions(candidates=self.candidates, turns=self.turns))

@@ -190,6 +190,16 @@ class WorldIndex:
         self.index = [MapIndex(m, d, self.dirty[k], self.offsets, self.pipeline, self._scratch)
                       for k, (m, d) in enumerate(zip(self.maps, self.deads, strict=True))]
 
+    def relink(self, maps: np.ndarray, dead: np.ndarray, global_map: np.ndarray,
+               global_dead: np.ndarray) -> None:
+        """Point the indexes at these maps again: a deep copy turns the views they hold into copies
+        that no longer follow the copied world's maps."""
+        self.maps = [*maps, global_map]
+        self.deads = [*dead, global_dead]
+        for k, index in enumerate(self.index):
+            index.known, index.dead, index.dirty, index._scratch = (self.maps[k], self.deads[k],
+                                                                    self.dirty[k], self._scratch)
+
     @property
     def timings(self) -> dict:
         return self.planner.timings

@@ -7,6 +7,7 @@ nothing of torch or of any policy; the hot loop is `dynamics.advance` (numba).
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 
@@ -185,6 +186,12 @@ class ExplorationWorld(WorldQueries, TeamBlocking):
                 self._run()  # nobody has a target yet: let time pass until that changes
         self._counters[:3] = 0  # the start's scan is not rewarded
         return list(self._asking)
+
+    def clone(self) -> ExplorationWorld:
+        """An independent copy of the world as it is now, mid-episode (what-if rollouts)."""
+        twin = copy.deepcopy(self)
+        twin._index.relink(twin._maps, twin._dead, twin._global, twin._global_dead)
+        return twin
 
     # ------------------------------------------------------------------ step
     def step(self, goals) -> StepResult:
