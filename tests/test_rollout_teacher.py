@@ -64,8 +64,20 @@ def test_looking_ahead_beats_the_base_method():
 def test_bad_widths_are_refused_naming_the_field():
     with pytest.raises(ValueError, match="width"):
         RolloutTeacher(NextBestView(), 0)
+    with pytest.raises(ValueError, match="margin"):
+        RolloutTeacher(NextBestView(), 2, margin=1.0)
     with pytest.raises(ValueError, match="trainer.warm_start.rollouts"):
         WarmStartConfig(rollouts=-1)
+    with pytest.raises(ValueError, match="trainer.warm_start.rollout_margin"):
+        WarmStartConfig(rollouts=2, rollout_margin=-0.1)
+
+
+def test_a_margin_keeps_the_base_choice_unless_another_is_clearly_faster():
+    grid = random_map(7, size=64)
+    base = run_episode(ExplorationWorld(grid, CONFIG), NextBestView(), seed=2)
+    almost = run_episode(ExplorationWorld(grid, CONFIG), RolloutTeacher(NextBestView(), 4, margin=0.999),
+                         seed=2)
+    assert (almost.time_s, almost.decisions) == (base.time_s, base.decisions)
 
 
 @pytest.mark.parametrize("rollouts", [0, 3])

@@ -37,6 +37,8 @@ class WarmStartConfig:
     # > 0: the teacher looks ahead (tbde.training.rollout_teacher): its best `rollouts` targets per decision
     # are each run to the episode's end on the ground truth, and the fastest is the label (privileged)
     rollouts: int = 0
+    # another target replaces the teacher's own choice only if its rollout ends this share sooner
+    rollout_margin: float = 0.0
 
     def __post_init__(self):
         need(self.episodes >= 0, "trainer.warm_start.episodes", ">= 0 (0: off)", self.episodes)
@@ -51,6 +53,8 @@ class WarmStartConfig:
              self.team_sizes)
         need(0 <= self.rollouts <= 32, "trainer.warm_start.rollouts", "in 0..32 (0: the teacher as it is)",
              self.rollouts)
+        need(0.0 <= self.rollout_margin < 1.0, "trainer.warm_start.rollout_margin", "in [0, 1)",
+             self.rollout_margin)
 
 
 @dataclass

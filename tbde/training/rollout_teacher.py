@@ -3,7 +3,9 @@
 At each decision the asking robot tries the base method's best few targets; for each, a copy of the
 world is given that goal (the robots still to choose in the round take the base method's goals) and
 run to the end of the episode with the base method choosing every goal; the target whose rollout
-finishes first is the label, ties keep the base method's choice. This is one step of policy
+finishes first is the label; another target replaces the base method's choice only if it finishes
+``margin`` (a share of the base choice's time) sooner, so near-ties, which the learner cannot tell
+apart without the ground truth, keep the base method's label. This is one step of policy
 improvement, the rollout algorithm of approximate dynamic programming (Bertsekas, Tsitsiklis & Wu,
 "Rollout algorithms for combinatorial optimization", 1997). The world is deterministic, so each
 rollout is the exact time the base method would finish in after that goal; the teacher is not
@@ -25,10 +27,12 @@ from tbde.world.world import ExplorationWorld
 class RolloutTeacher(Method):
     """``base`` improved by rolling out its ``width`` best targets per decision to the episode's end."""
 
-    def __init__(self, base: Method, width: int):
+    def __init__(self, base: Method, width: int, margin: float = 0.0):
         if int(width) < 1:
             raise ValueError(f"width must be >= 1 (targets rolled out per decision), got {width!r}")
-        self.base, self.width = base, int(width)
+        if not 0.0 <= margin < 1.0:
+            raise ValueError(f"margin must be in [0, 1) (a share of the base choice's time), got {margin!r}")
+        self.base, self.width, self.margin = base, int(width), float(margin)
         self.name = f"rollout_{base.name}"
         self.rollouts = 0  # episodes simulated so far (the teacher's cost)
 
@@ -68,10 +72,12 @@ class RolloutTeacher(Method):
         for robot in world.asking:
             view = world.view(robot)
             fresh = {j: g for j, g in chosen.items() if view.in_contact[j]}
-            best, best_time = None, float("inf")
+            best, best_time, bar = None, float("inf"), float("inf")
             for cell in self._tries(view, fresh):
                 t = self._finish_time(world, {**chosen, robot: int(cell)})
-                if best is None or t < best_time - 1e-9:
+                if best is None:  # the base method's choice: another must beat it by the margin
+                    best, best_time, bar = int(cell), t, t * (1.0 - self.margin) - 1e-9
+                elif t < min(best_time - 1e-9, bar):
                     best, best_time = int(cell), t
             chosen[robot] = best
         return chosen

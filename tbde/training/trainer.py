@@ -201,7 +201,8 @@ class Trainer:
                                  ws.episodes, ws.beta_episodes, ws.updates_per_episode, ws.batch_size,
                                  ws.capacity, seed=self.cfg.seed, mask_key=action_mask_key(self.cfg.model),
                                  team_sizes=ws.team_sizes, progress=self.cfg.progress,
-                                 turns=options.turns, rollouts=ws.rollouts)
+                                 turns=options.turns, rollouts=ws.rollouts,
+                                 rollout_margin=ws.rollout_margin)
         self.warm_start_report = dagger.run(self.actor, self.learner.opt_actor, out_of_time=self.clock.spent)
         self.learner.after_warm_start()
 

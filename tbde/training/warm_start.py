@@ -68,9 +68,10 @@ class DAggerWarmStart:
     def __init__(self, maps: list[GridMap], world: WorldConfig, teacher: str, candidates: int, episodes: int,
                  beta_episodes: int, updates_per_episode: int, batch_size: int, capacity: int, seed: int,
                  mask_key=ACTION_MASK, team_sizes=(), progress: bool = False, turns: bool = True,
-                 rollouts: int = 0):
+                 rollouts: int = 0, rollout_margin: float = 0.0):
         self.maps, self.world, self.teacher_name = maps, world, teacher
         self.rollouts = rollouts  # > 0: the teacher looks ahead over that many targets (RolloutTeacher)
+        self.rollout_margin = rollout_margin
         self.candidates, self.episodes, self.beta_episodes = candidates, episodes, max(1, beta_episodes)
         self.updates, self.batch_size, self.capacity = updates_per_episode, batch_size, capacity
         self.rng = random.Random(seed)
@@ -89,7 +90,7 @@ class DAggerWarmStart:
         world.reset(seed=self.seed * 100_003 + k)
         teacher = make_method(self.teacher_name)
         if self.rollouts:
-            teacher = RolloutTeacher(teacher, self.rollouts)
+            teacher = RolloutTeacher(teacher, self.rollouts, self.rollout_margin)
         teacher.reset(world.n)
         learner = PolicyMethod.from_policy(actor, world.n, (world.h, world.w),
                                            options=EnvOptions(candidates=self.candidates, turns=self.turns))
