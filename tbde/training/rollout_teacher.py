@@ -18,6 +18,8 @@ only. The learner that imitates it still sees only what its robot knows.
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 
 from tbde.methods.base import Method
@@ -52,15 +54,15 @@ class RolloutTeacher(Method):
         return np.array(ranked[: self.width], dtype=np.int64)
 
     def _finish_time(self, world: ExplorationWorld, goals: dict[int, int]) -> float:
-        twin = world.clone()
+        twin, base = world.clone(), copy.deepcopy(self.base)  # a base with memory keeps its own
         for robot in twin.asking:  # the robots not yet decided in this round take the base's goals
             if robot not in goals:
                 view = twin.view(robot)
-                goals[robot] = int(self.base.choose(view, {j: g for j, g in goals.items()
+                goals[robot] = int(base.choose(view, {j: g for j, g in goals.items()
                                                            if view.in_contact[j]}))
         twin.step(goals)
         while not twin.done:
-            twin.step(self.base.goals(twin))
+            twin.step(base.goals(twin))
         self.rollouts += 1
         m = twin.metrics()
         return m.time_s if m.outcome == "completed" else float("inf")
