@@ -32,6 +32,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--base", default="next_best_view")
     p.add_argument("--width", type=int, default=4)
+    p.add_argument("--margin", type=float, default=0.0, help="trainer.warm_start.rollout_margin")
     p.add_argument("--teams", type=int, nargs="+", default=[2, 3, 4])
     p.add_argument("--maps", type=int, default=8)
     p.add_argument("--seed", type=int, default=2_000_000)
@@ -48,7 +49,7 @@ def main() -> None:
             grid = random_map(args.seed + i, size=args.size)
             b = run_episode(ExplorationWorld(grid, config), make_method(args.base), seed=i)
             t0 = time.perf_counter()
-            teacher = RolloutTeacher(make_method(args.base), args.width)
+            teacher = RolloutTeacher(make_method(args.base), args.width, args.margin)
             a = run_episode(ExplorationWorld(grid, config), teacher, seed=i)
             wall.append(time.perf_counter() - t0)
             base.append(b.time_s)
@@ -59,7 +60,8 @@ def main() -> None:
         x, y = np.array(ahead), np.array(base)
         idx = rng.integers(len(x), size=(args.boot, len(x)))
         boot = x[idx].sum(1) / y[idx].sum(1)
-        print(json.dumps({"team": n, "base": args.base, "width": args.width, "maps": len(x),
+        print(json.dumps({"team": n, "base": args.base, "width": args.width, "margin": args.margin,
+                          "maps": len(x),
                           "base_mean_s": round(float(y.mean()), 3),
                           "teacher_mean_s": round(float(x.mean()), 3),
                           "ratio_of_means": round(float(x.sum() / y.sum()), 4),
